@@ -6,7 +6,7 @@ import pytest
 from lfd_nodes.learning.errors import LearningError, NotFittedError
 from lfd_nodes.learning.model_io import load_model, save_model
 from lfd_nodes.learning.pgmm import ParametricGMM, frame_from_pose
-from lfd_nodes.learning.stiffness import (blend_stiffness, estimate_stiffness,
+from lfd_nodes.learning.stiffness import (blend_stiffness, split_compliant, estimate_stiffness,
                                           inverse_covariance_stiffness, nearest_spsd,
                                           spring_force, trace_ratio, wls_stiffness,
                                           VirtualSprings)
@@ -102,6 +102,17 @@ def test_blend_and_trace_ratio():
         trace_ratio(k[0], np.zeros((3, 3)))
     with pytest.raises(LearningError, match="responsibilities"):
         wls_stiffness(np.zeros((4, 3)), np.zeros((4, 3)), np.zeros((2, 3)), np.ones((3, 2)))
+
+
+def test_split_compliant_at_the_largest_gap():
+    K = np.stack([np.eye(3) * v for v in (230.0, 0.0, 250.0, 30.0, 290.0, 260.0)])
+    assert split_compliant(K) == [1, 3]                   # 0 and 30 N/m vs 230+
+    assert split_compliant(K[[0, 1, 2]]) == [1]           # one compliant among stiff ones
+    assert split_compliant(np.stack([np.eye(3) * 5.0, np.eye(3) * 900.0])) == [0]
+    with pytest.raises(LearningError, match="K >= 2"):
+        split_compliant(K[:1])
+    with pytest.raises(LearningError, match="non-finite"):
+        split_compliant(np.stack([np.eye(3), np.eye(3) * np.nan]))
 
 
 def test_virtual_springs_from_a_pgmm_and_model_file(tmp_path):

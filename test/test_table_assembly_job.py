@@ -34,10 +34,11 @@ def test_compliant_and_stiff_components_found_by_em(learned):
     model = load_model(out / "full.npz")
     assert isinstance(model, ImpedanceModel)
     h, _ = model.responsibilities(data.x, data.wrench, data.leg)
-    c = facts["compliant_component"]
-    assert h[phase == 0, c].mean() > 0.8                   # the compliant phase is one component
+    soft = facts["compliant_components"]
+    assert facts["compliant_component"] in soft
+    assert h[phase == 0][:, soft].sum(axis=1).mean() > 0.8   # the compliant phase: compliant springs
     owners = [int(np.argmax(h[(phase == 1) & (legs == leg)].mean(axis=0))) for leg in range(4)]
-    assert c not in owners and len(set(owners)) == 4        # one stiff component per leg
+    assert not set(owners) & set(soft) and len(set(owners)) == 4   # one stiff component per leg
     assert facts["trace_ratio_wls"] >= 5.0
     assert facts["trace_ratio_inv"] > 1.0
 
@@ -47,7 +48,7 @@ def test_wls_recovers_the_teachers_stiffness(learned):
     facts = summary["models"]["full"]
     K = np.asarray(facts["stiffness_wls"])
     for i in range(len(K)):
-        if i == facts["compliant_component"]:
+        if i in facts["compliant_components"]:
             continue
         # the trace and the axis of the pushes (z) come back; the lateral axes, pushed only by
         # +-4 N against per-demo offsets of the attractor, are biased low (errors in variables)

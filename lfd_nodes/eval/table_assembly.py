@@ -43,6 +43,7 @@ import numpy as np
 
 from lfd_nodes.control.impedance_policy import ImpedancePolicy
 from lfd_nodes.learning.model_io import load_model
+from lfd_nodes.learning.stiffness import split_compliant
 from lfd_nodes.sim import lwr_kinematics as kin
 
 PUSH_FZ = -2.0          # N, person 1 pushing the leg down
@@ -180,12 +181,14 @@ def replay_trial_fast(trial: dict, model) -> dict:
 
 
 def model_levels(model) -> dict:
-    """Compliant component (smallest WLS trace), stiff traces, the compliant level (module notes)."""
+    """Compliant components (:func:`~lfd_nodes.learning.stiffness.split_compliant`), stiff traces,
+    the compliant level (module notes)."""
     traces = np.trace(model.stiffness, axis1=1, axis2=2)
-    c = int(np.argmin(traces))
-    stiff = [float(traces[i]) for i in range(len(traces)) if i != c]
+    soft = split_compliant(model.stiffness)
+    stiff = [float(traces[i]) for i in range(len(traces)) if i not in soft]
     level = float(np.mean(stiff)) / STIFF_COMPLIANT_RATIO
-    return {"compliant": c, "trace_compliant": float(traces[c]), "trace_stiff": stiff, "level": level}
+    return {"compliant": soft, "trace_compliant": [float(traces[i]) for i in soft],
+            "trace_stiff": stiff, "level": level}
 
 
 def trial_metrics(trial: dict, replay: dict, levels: dict, scenario: str) -> dict:
@@ -275,19 +278,19 @@ def recovery(facts: dict, truth: dict) -> dict:
     """How well the estimators recover the teacher: per stiff component, WLS diag / true hold diag,
     and the trace ratios (the inverse-covariance estimate is in 1/m²: only its ratio compares)."""
     K = np.asarray(facts["stiffness_wls"])
-    c = facts["compliant_component"]
+    soft = facts.get("compliant_components", [facts["compliant_component"]])
     true_hold = np.asarray(truth["hold"]["mean_diag"])
     true_follow = np.asarray(truth["follow"]["mean_diag"])
     rows = []
     for i in range(len(K)):
-        if i == c:
+        if i in soft:
             continue
         rows.append({"component": i, "wls_diag": np.diag(K[i]).round(1).tolist(),
                      "wls_over_true": (np.diag(K[i]) / true_hold).round(3).tolist(),
                      "trace_over_true": round(float(np.trace(K[i]) / true_hold.sum()), 3)})
     return {"true_hold_diag": true_hold.round(1).tolist(), "true_follow_diag": true_follow.round(1).tolist(),
             "true_trace_ratio_hold_over_follow": round(float(true_hold.sum() / true_follow.sum()), 3),
-            "compliant_wls_diag": np.diag(K[c]).round(1).tolist(),
+            "compliant_wls_diag": {int(i): np.diag(K[i]).round(1).tolist() for i in soft},
             "stiff_components": rows,
             "trace_ratio_wls": facts["trace_ratio_wls"], "trace_ratio_inv": facts["trace_ratio_inv"]}
 
@@ -321,4 +324,10 @@ def leg_association(dataset, model, phases, legs) -> dict:
     sel = phases == 0
     out["compliant"] = h[sel].mean(axis=0).round(3).tolist() if sel.any() else None
     out["compliant_owner"] = int(np.argmax(h[sel].mean(axis=0))) if sel.any() else None
+    # every component that is the most influential one on >= 5 % of the compliant-phase samples
+    if sel.any():
+        top = np.bincount(h[sel].argmax(axis=1), minlength=h.shape[1]) / sel.sum()
+        out["compliant_owners"] = [int(i) for i in np.nonzero(top >= 0.05)[0]]
+    else:
+        out["compliant_owners"] = []
     return out

@@ -99,14 +99,15 @@ def fig_stiffness_bars(facts, path):
     """Fig. 5.4: trace of each component's stiffness, WLS vs inverse covariance, over the compliant one."""
     tw = np.asarray(facts["trace_wls"])
     ti = np.asarray(facts["trace_inv"])
-    c = facts["compliant_component"]
+    soft = facts.get("compliant_components", [facts["compliant_component"]])
     fig, ax = plt.subplots(figsize=(6, 3.2))
     idx = np.arange(len(tw))
-    ax.bar(idx - 0.2, tw / max(tw[c], 1e-9), 0.4, color="lightblue", label="WLS + nearest SPSD")
-    ax.bar(idx + 0.2, ti / ti[c], 0.4, color="lightcoral", label="inverse covariance")
+    ax.bar(idx - 0.2, tw / max(float(np.mean(tw[soft])), 1e-9), 0.4, color="lightblue",
+           label="WLS + nearest SPSD")
+    ax.bar(idx + 0.2, ti / float(np.mean(ti[soft])), 0.4, color="lightcoral", label="inverse covariance")
     ax.set_yscale("log")
-    ax.set_xticks(idx, [f"{i}{' (compliant)' if i == c else ''}" for i in idx], fontsize=8)
-    ax.set_ylabel("trace / trace(compliant)")
+    ax.set_xticks(idx, [f"{i}{' (compliant)' if i in soft else ''}" for i in idx], fontsize=8)
+    ax.set_ylabel("trace / mean trace(compliant)")
     ax.set_title(f"stiff/compliant trace ratio: WLS {facts['trace_ratio_wls']:.2f}, "
                  f"inverse covariance {facts['trace_ratio_inv']:.2f} (thesis 10.12 vs 5.19)", fontsize=8)
     ax.legend(fontsize=8)
@@ -201,6 +202,7 @@ def evaluate(dataset_folder, models_dir, trials_root, results_dir, *, runs=None,
         summary["learning"][name] = {
             "features": facts["features"], "frames": facts["frames"], "converged": facts["converged"],
             "compliant_component": facts["compliant_component"],
+            "compliant_components": facts.get("compliant_components", [facts["compliant_component"]]),
             "association": leg_association(data, model, phases, legs),
             "recovery": recovery(facts, truth)}
     per_model = {}
@@ -241,11 +243,13 @@ def targets(summary) -> list:
     learn = summary["learning"].get("full", {})
     assoc = learn.get("association", {})
     owners = assoc.get("owner", {})
-    comp = learn.get("compliant_component")
-    ok = (assoc.get("compliant_owner") == comp and len(set(owners.values())) == len(owners) == 4
-          and comp not in owners.values())
-    rows.append(("EM finds one compliant component and one stiff component per leg (not assigned)",
-                 f"compliant phase -> component {assoc.get('compliant_owner')} (smallest WLS trace: {comp}); "
+    soft = learn.get("compliant_components", [])
+    cowners = assoc.get("compliant_owners", [])
+    ok = (bool(cowners) and set(cowners) <= set(soft) and len(set(owners.values())) == len(owners) == 4
+          and not set(owners.values()) & set(soft))
+    rows.append(("EM finds the compliant behaviour (one component per compliant behaviour: "
+                 f"{len(soft)} here) and one stiff component per leg (not assigned)",
+                 f"compliant phase -> components {cowners} (compliant by their WLS traces: {soft}); "
                  f"legs -> {owners}", ok))
     rep = summary["reproduction"].get("full", {}).get("totals", {})
     rows.append(("stiff/compliant trace ratio in reproduction >= 5 (mean over assembly trials; min)",
@@ -285,13 +289,14 @@ def write_report(summary, path) -> Path:
     for name, l in summary["learning"].items():
         rec = l["recovery"]
         L += [f"### {name}: features {l['features']}, frames {l['frames']}, EM converged {l['converged']}", "",
-              f"- compliant component (smallest WLS trace): {l['compliant_component']}; influences in the "
+              f"- compliant components (WLS traces split at their largest gap): "
+              f"{l.get('compliant_components', [l['compliant_component']])}; influences in the "
               f"compliant phase {l['association'].get('compliant')}; per leg while screwing "
               f"{l['association'].get('stiff')}",
               f"- stiff/compliant trace ratio: WLS {_fmt(rec['trace_ratio_wls'])}, inverse covariance "
               f"{_fmt(rec['trace_ratio_inv'])}",
               f"- teacher's true stiffness (mean over the demonstrations, N/m): hold {rec['true_hold_diag']}, "
-              f"follow {rec['true_follow_diag']}; WLS of the compliant component {rec['compliant_wls_diag']}",
+              f"follow {rec['true_follow_diag']}; WLS of the compliant components {rec['compliant_wls_diag']}",
               "- stiff components, WLS diagonal and WLS / true hold: "
               + "; ".join(f"{r['component']}: {r['wls_diag']} ({r['wls_over_true']}, trace {r['trace_over_true']})"
                           for r in rec["stiff_components"]), ""]

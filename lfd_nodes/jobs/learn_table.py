@@ -17,8 +17,20 @@ Table 5.1, steps 1–3, on the demonstrations recorded through the graph:
    six wrench components against the three end-effector coordinates; the
    thesis found {Tx, Ty, Fx} with K = 3 and {Tx, Ty} with φ = 0.4. Both
    are computed and reported; the model uses the threshold selection.
-3. **PGMM** (§5.1.1, §5.3.1): ``N_K = 5`` components on ``xi = [x, selected]``
+3. **PGMM** (§5.1.1, §5.3.1): ``N_K = 6`` components on ``xi = [x, selected]``
    with the robot and leg frames (``N_P = 2``), EM of Eqs. (5.2)–(5.3).
+   CHOICE (changed from the thesis's 5 after measuring it): our demonstrations
+   have two compliant behaviours, not one — the table pushed to its place
+   while the next leg still lies in the rack, then the leg carried to the
+   table while the table stands still — and the leg frame tells them apart.
+   With ``N_K = 5`` every EM restart with the best likelihood (seeds 0–5 of
+   ``data/table_assembly/ds16``) gave those two behaviours a component each
+   and merged one leg's screwing (leg 2 in the shipped model) into the
+   table-pushing component: that leg got no stiff spring (its WLS trace 76
+   N/m against 700–860 for the others) and its reproduction stayed soft
+   (trace ratio 1.66). ``N_K = 6`` = two compliant behaviours + four legs,
+   the count of the demonstration protocol's phases, as the thesis's 5 was
+   of its own; which component does what is still left to EM.
 4. **Stiffness** (§5.2): per component, WLS of Eq. (5.4) with the
    responsibilities as weights, then the nearest SPSD matrix (Eq. (5.5));
    and the inverse-covariance estimate of §5.3.2. The force in Eq. (5.4) is
@@ -26,9 +38,12 @@ Table 5.1, steps 1–3, on the demonstrations recorded through the graph:
    i.e. MINUS the compensated force (the sensor reads what the table side
    exerts on the wrist). CHOICE, written here: with the thesis's sign the
    estimate of a spring that holds against a push would be negative definite.
-5. **The compliant component** is found, not assigned: the component with
-   the smallest WLS stiffness trace. Stiff/compliant trace ratios of both
-   estimators are reported (thesis: 10.12 WLS vs 5.19 inverse covariance).
+5. **The compliant components** are found, not assigned: the traces of the
+   WLS estimates split at their largest gap
+   (:func:`lfd_nodes.learning.stiffness.split_compliant`). Stiff/compliant
+   trace ratios (mean stiff trace over mean compliant trace, the same
+   grouping for both estimators) are reported (thesis: 10.12 WLS vs 5.19
+   inverse covariance).
 
 Besides the full model, two ablations of §5.3.2 / issue 7 item 5:
 ``force_only`` (the robot frame only: nothing from vision) and ``leg_only``
@@ -55,10 +70,10 @@ from lfd_nodes.learning.model_io import save_model
 from lfd_nodes.learning.pgmm import ParametricGMM
 from lfd_nodes.learning.selection import mifs_threshold, mifs_u
 from lfd_nodes.learning.stiffness import (estimate_stiffness, inverse_covariance_stiffness,
-                                          wls_stiffness)
+                                          split_compliant, wls_stiffness)
 
 DEFAULT_RATE_HZ = 50.0
-N_COMPONENTS = 5          # §5.3.1: "A model of five components (N_K = 5)"
+N_COMPONENTS = 6          # §5.3.1 has 5 (1 compliant + 4 legs); ours has 2 compliant behaviours (notes, step 3)
 PHI = 0.4                 # §3.4.4: the threshold of Algorithm 2
 K_SELECT = 3              # §3.4.3: Omega = {Tx, Ty, Fx}
 OUTPUT_NAMES = ("x", "y", "z")
@@ -267,21 +282,23 @@ def fit_impedance_model(data: TableDataset, *, selected, frames, n_components=N_
                            learning_rate_hz=data.rate_hz)
     traces = np.trace(K, axis1=1, axis2=2)
     traces_inv = np.trace(K_inv, axis1=1, axis2=2)
+    compliant_set = split_compliant(K)
     compliant = int(np.argmin(traces))
-    stiff = [i for i in range(n_components) if i != compliant]
+    stiff = [i for i in range(n_components) if i not in compliant_set]
+    t_c, t_ci = float(np.mean(traces[compliant_set])), float(np.mean(traces_inv[compliant_set]))
     facts = {
         "n_samples": int(X.shape[0]), "n_demos": int(len(data.lengths)),
         "features": ["x", "y", "z"] + [WRENCH_NAMES[i] for i in selected], "frames": list(frames),
         "lower_bound": float(pgmm.lower_bound_), "converged": bool(pgmm.converged_),
         "n_iter": int(pgmm.n_iter_), "warnings": [str(w.message) for w in caught],
         "weights": [float(v) for v in pgmm.weights_],
-        "compliant_component": compliant,
+        "compliant_component": compliant, "compliant_components": compliant_set,
+        "stiff_components": stiff,
         "trace_wls": [float(v) for v in traces], "trace_inv": [float(v) for v in traces_inv],
-        "trace_ratio_wls": float(np.mean(traces[stiff]) / traces[compliant]) if traces[compliant] > 0 else None,
-        "trace_ratio_inv": float(np.mean(traces_inv[stiff]) / traces_inv[compliant]),
-        "trace_ratio_wls_each": [float(traces[i] / traces[compliant]) if traces[compliant] > 0 else None
-                                 for i in stiff],
-        "trace_ratio_inv_each": [float(traces_inv[i] / traces_inv[compliant]) for i in stiff],
+        "trace_ratio_wls": float(np.mean(traces[stiff]) / t_c) if t_c > 0 else None,
+        "trace_ratio_inv": float(np.mean(traces_inv[stiff]) / t_ci),
+        "trace_ratio_wls_each": [float(traces[i] / t_c) if t_c > 0 else None for i in stiff],
+        "trace_ratio_inv_each": [float(traces_inv[i] / t_ci) for i in stiff],
         "stiffness_wls": K.tolist(), "stiffness_wls_unprojected": K_wls.tolist(),
         "stiffness_inv": K_inv.tolist(),
         "mean_h_per_demo": [[float(v) for v in h[s].mean(axis=0)] for s in data.demo_slices()],
@@ -329,14 +346,14 @@ def learn_table(dataset_folder, out_dir, *, rate_hz=DEFAULT_RATE_HZ, n_component
             "features": facts["features"], "frames": list(frames),
             "force_sign": "spring force = -compensated force (the robot's force on the table)",
             "training": {k: facts[k] for k in ("n_samples", "n_demos", "lower_bound", "converged",
-                                               "compliant_component", "trace_ratio_wls",
+                                               "compliant_component", "compliant_components", "trace_ratio_wls",
                                                "trace_ratio_inv")},
             "provenance": {"bags": [Path(b).name for b in data.bags], "sha256": list(data.sha256),
                            "git_sha": _git_sha(), "seed": seed}})
         facts["model"] = str(path)
         summary["models"][name] = facts
-        progress(f"  {name}: frames {list(frames)}, features {facts['features']}, compliant component "
-                 f"{facts['compliant_component']}, stiff/compliant trace ratio WLS "
+        progress(f"  {name}: frames {list(frames)}, features {facts['features']}, compliant components "
+                 f"{facts['compliant_components']}, stiff/compliant trace ratio WLS "
                  f"{_fmt(facts['trace_ratio_wls'])}, inverse covariance {_fmt(facts['trace_ratio_inv'])}")
     (out_dir / "learn_summary.json").write_text(json.dumps(summary, indent=2))
     return summary

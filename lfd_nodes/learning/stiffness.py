@@ -27,7 +27,7 @@ from .model_io import register_model
 
 __all__ = ["nearest_spsd", "wls_stiffness", "estimate_stiffness",
            "inverse_covariance_stiffness", "spring_force", "blend_stiffness", "trace_ratio",
-           "VirtualSprings"]
+           "split_compliant", "VirtualSprings"]
 
 
 def nearest_spsd(matrix):
@@ -236,6 +236,39 @@ def trace_ratio(stiff, compliant):
     if t_c <= 0.0:
         raise LearningError(f"compliant stiffness has non-positive trace {t_c}")
     return float(np.trace(np.asarray(stiff, dtype=float))) / t_c
+
+
+def split_compliant(stiffness):
+    """Which components are compliant: the traces split into two groups at their largest gap.
+
+    The thesis finds one compliant component among five (§5.3.1) and names it
+    by eye; here the split is found from the estimates alone. The traces are
+    sorted and cut at the largest difference between neighbours (the 1-D
+    two-cluster split with the widest margin, on the linear scale: a log
+    scale would cut between a spring of 0 and one of 90 N/m, both compliant
+    next to stiff ones of 700+). CHOICE: with more than one behaviour where
+    the teacher let the arm be moved (a table pushed, a leg carried) more
+    than one component can be compliant.
+
+    Parameters
+    ----------
+    stiffness : array_like, shape (K, D, D)
+        Stiffness estimates, K >= 2.
+
+    Returns
+    -------
+    list of int
+        Indices of the compliant group (the lower traces), ascending.
+    """
+    K = np.asarray(stiffness, dtype=float)
+    if K.ndim != 3 or K.shape[0] < 2 or K.shape[1] != K.shape[2]:
+        raise LearningError(f"split_compliant needs (K >= 2, D, D) stiffness, got shape {K.shape}")
+    traces = np.trace(K, axis1=1, axis2=2)
+    if not np.all(np.isfinite(traces)):
+        raise LearningError("split_compliant: non-finite stiffness traces")
+    order = np.argsort(traces, kind="stable")
+    cut = int(np.argmax(np.diff(traces[order]))) + 1
+    return sorted(int(i) for i in order[:cut])
 
 
 @register_model
