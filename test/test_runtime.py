@@ -115,3 +115,31 @@ def test_episode_notice_round_trip_and_errors():
     for bad in ("nope", "[]", '{"event": "start"}', '{"schema_version": 1, "event": "middle"}'):
         with pytest.raises(EpisodeError):
             EpisodeNotice.from_json(bad)
+
+
+def test_wait_for_matched_subscribers_blocks_until_matched_or_times_out():
+    from lfd_nodes.nodes.runtime import wait_for_matched_subscribers
+
+    class Pub:
+        topic_name = "/ft_sensor/compensated"
+
+        def __init__(self, counts):
+            self.counts = list(counts)
+
+        def get_subscription_count(self):
+            return self.counts.pop(0) if len(self.counts) > 1 else self.counts[0]
+
+    class Log:
+        def __init__(self):
+            self.lines = []
+
+        def warning(self, text):
+            self.lines.append(text)
+
+    log = Log()
+    pub = Pub([0, 1, 1, 2])
+    assert wait_for_matched_subscribers(pub, 2, log, timeout_s=5.0)
+    assert pub.counts == [2] and not log.lines          # polled until the second match
+    assert wait_for_matched_subscribers(Pub([0]), 0, log, timeout_s=0.0)   # nothing wanted
+    assert not wait_for_matched_subscribers(Pub([1]), 2, log, timeout_s=0.02)
+    assert "1 matched subscriber(s)" in log.lines[-1] and "2 wanted" in log.lines[-1]

@@ -236,7 +236,11 @@ def run_trials(out, actors, initial_conditions, *, seed: int, cap_s: float, rig:
     recorder = NodeSpec("recorder", params={
         "output_dir": str(out), "topics": list(topics or TRIAL_TOPICS), "name_template": "trial_{index:03d}.mcap",
         "config_json": json.dumps(run_config, sort_keys=True, default=str)})
-    monitor = run_episodes(rig, [recorder, NodeSpec("ft_filter"), *actors],
+    # ft_filter answers only once the compensated wrench's readers we know of have matched it
+    # (the recorder, every controller; runtime.wait_for_matched_subscribers says why)
+    n_filtered = int("ft_sensor/compensated" in (topics or TRIAL_TOPICS)) + sum(a.node == "controller" for a in actors)
+    monitor = run_episodes(rig, [recorder, NodeSpec("ft_filter", params={"wait_for_subscribers": n_filtered}),
+                                 *actors],
                            NodeSpec("sim", params=sim_params), log_dir=log_dir,
                            timeout_s=timeout_s, what="trials")
     return summarize(out, monitor, time.monotonic() - t0, "lockstep")

@@ -142,7 +142,9 @@ def run_reproduction(out: Path, model: Path, initial_conditions, extras, *, seed
     actors = [NodeSpec("partner", params={"role": "reproduction"}),
               NodeSpec("controller", params={"mode": "impedance", "model": str(model),
                                                "wait_for_subscribers": 2})]  # its commands: sim + recorder
-    monitor = run_episodes(RIG, [recorder, NodeSpec("ft_filter"), *actors],
+    # the filter answers once the controller and the recorder have matched its output
+    # (lfd_nodes.nodes.runtime.wait_for_matched_subscribers: under load a trial lost its first three)
+    monitor = run_episodes(RIG, [recorder, NodeSpec("ft_filter", params={"wait_for_subscribers": 2}), *actors],
                            NodeSpec("sim", params=sim_params), log_dir=out / "logs",
                            timeout_s=timeout_s, what="trials")
     return summarize(out, monitor, time.monotonic() - t0, "lockstep")

@@ -61,7 +61,8 @@ from lfd_nodes.control.gmra_policy import GMRaPolicy, InputValidator, Watchdog
 from lfd_nodes.control.random_policy import RandomStrategy
 from lfd_nodes.control.rules import IfThenRules
 from lfd_nodes.nodes import qos
-from lfd_nodes.nodes.runtime import ExactStampSync, NodeLoop, ns_to_stamp, run_node, stamp_to_ns
+from lfd_nodes.nodes.runtime import (ExactStampSync, NodeLoop, ns_to_stamp, run_node, stamp_to_ns,
+                                     wait_for_matched_subscribers)
 from lfd_nodes.sim.arm import ArmParams
 from lfd_nodes.sim.kinematics import ARM_JOINTS
 
@@ -314,16 +315,8 @@ class ControllerNode(Node):
         graph; without it a recorder that discovers this publisher later than the sim does
         misses the first commands, and nothing counts them as lost (its sequence base is
         the first sample it got): a table-assembly trial once lost its first 910 commands."""
-        want = self.cfg.wait_for_subscribers
         pub = self.impedance.pub if self.cfg.mode == "impedance" else self.pub
-        deadline = time.monotonic() + timeout_s
-        while pub.get_subscription_count() < want:
-            if time.monotonic() > deadline:
-                self.get_logger().warning(
-                    f"{pub.topic_name} has {pub.get_subscription_count()} matched subscriber(s) after "
-                    f"{timeout_s:g} s, {want} wanted; answering anyway")
-                return
-            time.sleep(0.005)
+        wait_for_matched_subscribers(pub, self.cfg.wait_for_subscribers, self.get_logger(), timeout_s)
 
     def close(self):
         self.get_logger().info(

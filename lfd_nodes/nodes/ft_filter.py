@@ -27,7 +27,8 @@ from lfd_nodes import topics
 from lfd_nodes.bag.cdr_fast import JointStateView, wrench_template, wrench_view
 from lfd_nodes.bag.errors import CdrDecodeError
 from lfd_nodes.nodes import qos
-from lfd_nodes.nodes.runtime import ExactStampSync, NodeLoop, run_node, spin_reporting_stalls
+from lfd_nodes.nodes.runtime import (ExactStampSync, NodeLoop, run_node, spin_reporting_stalls,
+                                     wait_for_matched_subscribers)
 from lfd_nodes.signal.ft_filter_core import Calibration, FTFilterCore, InputRejected
 from lfd_nodes.sim import kinematics_for
 
@@ -46,7 +47,13 @@ class FTFilterNode(Node):
         self.declare_parameter("calibration_file", "", d(description="tool calibration JSON; '' = data/calibration/<rig>.json"))
         self.declare_parameter("filter", "default", d(description="default | thesis | none"))
         self.declare_parameter("tare_samples", 0, d(description="samples re-taring the bias at each episode start; 0 = the calibration's bias (a tare with a load in the tool, e.g. the ball, would erase it)"))
+        self.declare_parameter("wait_for_subscribers", 0, d(description="before answering any input, wait until "
+                               "ft_sensor/compensated has this many matched subscribers (e.g. 2: a controller "
+                               "and a recorder; lockstep trial jobs set it)"))
         g = lambda n: self.get_parameter(n).value  # noqa: E731
+        self.wait_for_subscribers = int(g("wait_for_subscribers"))
+        if self.wait_for_subscribers < 0:
+            raise ValueError(f"wait_for_subscribers must be >= 0, got {self.wait_for_subscribers}")
         path = g("calibration_file") or default_calibration_path(g("rig"))
         kinematics = kinematics_for(g("rig"))
         self.joint_names = tuple(kinematics.joint_names)
@@ -125,6 +132,7 @@ class FTFilterNode(Node):
         self.pub.publish(self._out.fill(stamp_ns, wrench=[float(c) for c in self._last]))
 
     def run(self):
+        wait_for_matched_subscribers(self.pub, self.wait_for_subscribers, self.get_logger())
         spin_reporting_stalls(self.loop, self.sync, [topics.FT_RAW, topics.JOINT_STATES])
 
 

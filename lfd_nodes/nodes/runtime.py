@@ -473,6 +473,28 @@ def spin_reporting_stalls(loop: NodeLoop, sync: ExactStampSync, names, period_s:
             last_change = time.monotonic()
 
 
+def wait_for_matched_subscribers(publisher, want: int, logger, timeout_s: float = 60.0) -> bool:
+    """Block until ``publisher`` has matched ``want`` subscriptions (``want <= 0``: at once).
+
+    A node whose outputs the lockstep sim or a recorder must not miss calls
+    this before it starts answering: DDS discovery is pairwise, so a
+    subscription the ROS graph already lists may not be matched by this
+    writer yet, and a volatile writer drops what it publishes before the
+    match — under load a trial lost its first three filtered wrenches this
+    way and the sim waited 30 s for each of their commands. Inputs are not
+    lost meanwhile: they wait in the readers' history (``qos.STREAM``).
+    Returns False (logged) when ``timeout_s`` of wall time passed first.
+    """
+    deadline = time.monotonic() + timeout_s
+    while publisher.get_subscription_count() < want:
+        if time.monotonic() > deadline:
+            logger.warning(f"{publisher.topic_name} has {publisher.get_subscription_count()} matched "
+                           f"subscriber(s) after {timeout_s:g} s, {want} wanted; answering anyway")
+            return False
+        time.sleep(0.005)
+    return True
+
+
 FASTDDS_PROFILE = os.path.join(os.path.dirname(__file__), "fastdds_profile.xml")
 
 
