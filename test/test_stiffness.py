@@ -104,15 +104,22 @@ def test_blend_and_trace_ratio():
         wls_stiffness(np.zeros((4, 3)), np.zeros((4, 3)), np.zeros((2, 3)), np.ones((3, 2)))
 
 
-def test_split_compliant_at_the_largest_gap():
+def test_split_compliant_relative_to_the_stiffest():
     K = np.stack([np.eye(3) * v for v in (230.0, 0.0, 250.0, 30.0, 290.0, 260.0)])
     assert split_compliant(K) == [1, 3]                   # 0 and 30 N/m vs 230+
     assert split_compliant(K[[0, 1, 2]]) == [1]           # one compliant among stiff ones
+    # one very stiff outlier does not make the middling springs compliant ...
+    K2 = np.stack([np.eye(3) * v for v in (395.0, 285.0, 240.0, 38.0, 684.0, 270.0)])
+    assert split_compliant(K2) == [3]
+    assert split_compliant(K2, ratio=2.0) == [1, 2, 3, 5]  # ... unless the ratio says so
     assert split_compliant(np.stack([np.eye(3) * 5.0, np.eye(3) * 900.0])) == [0]
+    assert split_compliant(np.stack([np.eye(3), np.eye(3)])) == []     # all alike: none compliant
     with pytest.raises(LearningError, match="K >= 2"):
         split_compliant(K[:1])
     with pytest.raises(LearningError, match="non-finite"):
         split_compliant(np.stack([np.eye(3), np.eye(3) * np.nan]))
+    with pytest.raises(LearningError, match="ratio"):
+        split_compliant(K, ratio=1.0)
 
 
 def test_virtual_springs_from_a_pgmm_and_model_file(tmp_path):

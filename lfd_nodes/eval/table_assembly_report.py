@@ -289,7 +289,7 @@ def write_report(summary, path) -> Path:
     for name, l in summary["learning"].items():
         rec = l["recovery"]
         L += [f"### {name}: features {l['features']}, frames {l['frames']}, EM converged {l['converged']}", "",
-              f"- compliant components (WLS traces split at their largest gap): "
+              f"- compliant components (WLS trace < the stiffest's / 5): "
               f"{l.get('compliant_components', [l['compliant_component']])}; influences in the "
               f"compliant phase {l['association'].get('compliant')}; per leg while screwing "
               f"{l['association'].get('stiff')}",

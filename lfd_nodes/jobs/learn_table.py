@@ -38,8 +38,8 @@ Table 5.1, steps 1–3, on the demonstrations recorded through the graph:
    i.e. MINUS the compensated force (the sensor reads what the table side
    exerts on the wrist). CHOICE, written here: with the thesis's sign the
    estimate of a spring that holds against a push would be negative definite.
-5. **The compliant components** are found, not assigned: the traces of the
-   WLS estimates split at their largest gap
+5. **The compliant components** are found, not assigned: those whose WLS
+   trace is at least 5 times below the stiffest one's
    (:func:`lfd_nodes.learning.stiffness.split_compliant`). Stiff/compliant
    trace ratios (mean stiff trace over mean compliant trace, the same
    grouping for both estimators) are reported (thesis: 10.12 WLS vs 5.19

@@ -238,37 +238,42 @@ def trace_ratio(stiff, compliant):
     return float(np.trace(np.asarray(stiff, dtype=float))) / t_c
 
 
-def split_compliant(stiffness):
-    """Which components are compliant: the traces split into two groups at their largest gap.
+def split_compliant(stiffness, ratio=5.0):
+    """Which components are compliant: those at least ``ratio`` times softer than the stiffest.
 
     The thesis finds one compliant component among five (§5.3.1) and names it
-    by eye; here the split is found from the estimates alone. The traces are
-    sorted and cut at the largest difference between neighbours (the 1-D
-    two-cluster split with the widest margin, on the linear scale: a log
-    scale would cut between a spring of 0 and one of 90 N/m, both compliant
-    next to stiff ones of 700+). CHOICE: with more than one behaviour where
-    the teacher let the arm be moved (a table pushed, a leg carried) more
-    than one component can be compliant.
+    by eye; here the split comes from the estimates alone: component i is
+    compliant when ``trace(K_i) < max_j trace(K_j) / ratio``. CHOICE: the
+    default 5 is the issue's own stiff/compliant ratio. Two rules tried first
+    were worse on the table-assembly models: the largest gap between sorted
+    traces (linear scale) put a 114 N/m spring with stiff ones of 700–2050
+    because of one outlier, and on a log scale it cut between springs of 0 and
+    91 N/m, both soft next to 700+. With more than one behaviour where the
+    teacher let the arm be moved (a table pushed, a leg carried) more than one
+    component can be compliant.
 
     Parameters
     ----------
     stiffness : array_like, shape (K, D, D)
         Stiffness estimates, K >= 2.
+    ratio : float, default 5.0
+        > 1.
 
     Returns
     -------
     list of int
-        Indices of the compliant group (the lower traces), ascending.
+        Indices of the compliant components, ascending (never all of them:
+        the stiffest is not compliant).
     """
     K = np.asarray(stiffness, dtype=float)
     if K.ndim != 3 or K.shape[0] < 2 or K.shape[1] != K.shape[2]:
         raise LearningError(f"split_compliant needs (K >= 2, D, D) stiffness, got shape {K.shape}")
+    if not ratio > 1.0:
+        raise LearningError(f"split_compliant: ratio must be > 1, got {ratio!r}")
     traces = np.trace(K, axis1=1, axis2=2)
     if not np.all(np.isfinite(traces)):
         raise LearningError("split_compliant: non-finite stiffness traces")
-    order = np.argsort(traces, kind="stable")
-    cut = int(np.argmax(np.diff(traces[order]))) + 1
-    return sorted(int(i) for i in order[:cut])
+    return [int(i) for i in np.nonzero(traces < traces.max() / ratio)[0]]
 
 
 @register_model
