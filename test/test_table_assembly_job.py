@@ -97,12 +97,18 @@ def test_trial_metrics_windows_and_criteria():
     levels = {"level": 450.0}
     m = trial_metrics(trial, {"trace": trace, "command_mismatch_n": 0.0}, levels, "assemble")
     assert m["ratio"] == pytest.approx(20.0) and m["screwed_home"] and m["captured"]
+    assert m["trace_before_capture"] == pytest.approx(100.0) and m["stiff_before_capture"] is False
+    early = trace.copy()
+    early[:600] = 1500.0                          # stiff while the leg is placed over its thread
+    m2 = trial_metrics(trial, {"trace": early, "command_mismatch_n": 0.0}, levels, "assemble")
+    assert m2["trace_before_capture"] == pytest.approx(1500.0) and m2["stiff_before_capture"] is True
     # an unseen situation: the leg pushed and never captured; stiff while pushed = not compliant
     trial.update(thread=np.full(n, -1.0), turns=np.zeros(n), events=[])
     stiff = trial_metrics(trial, {"trace": np.r_[np.full(500, 100.0), np.full(500, 900.0)]}, levels, "centre")
     assert stiff["compliant_while_pushed"] is False and stiff["push_window_s"] == pytest.approx(0.5)
     soft = trial_metrics(trial, {"trace": np.full(n, 100.0)}, levels, "tilted")
     assert soft["compliant_while_pushed"] is True and soft["ratio"] is None
+    assert soft["trace_before_capture"] is None and soft["stiff_before_capture"] is None
 
 
 def test_reproduction_figure_takes_the_replays_by_bag(tmp_path):

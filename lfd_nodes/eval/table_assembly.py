@@ -49,6 +49,7 @@ from lfd_nodes.sim import lwr_kinematics as kin
 PUSH_FZ = -2.0          # N, person 1 pushing the leg down
 COMPLIANT_SHARE = 0.9   # of the pushing window below the model's compliant level
 STIFF_COMPLIANT_RATIO = 5.0  # the stiff/compliant trace ratio
+BEFORE_CAPTURE_S = 1.0  # s before a thread captures the leg: person 1 placing it over the thread
 
 
 def _topic(bag, suffix):
@@ -203,6 +204,15 @@ def trial_metrics(trial: dict, replay: dict, levels: dict, scenario: str) -> dic
     before = ~captured & (np.cumsum(captured) == 0)
     screwing = captured & (trial["turns"] < 2.97)
     out["trace_compliant_phase"] = float(trace[before].mean()) if before.any() else None
+    # thesis §1.4.3: with vision alone the robot "may become stiff" while the leg is close to its
+    # thread but not yet in it (person 1 placing it): the last BEFORE_CAPTURE_S before the capture
+    first = int(np.argmax(captured)) if captured.any() else None
+    if first:
+        window = trace[max(0, first - int(BEFORE_CAPTURE_S * 1e3)):first]
+        out["trace_before_capture"] = float(window.mean())
+        out["stiff_before_capture"] = bool(out["trace_before_capture"] >= levels["level"])
+    else:
+        out["trace_before_capture"] = out["stiff_before_capture"] = None
     out["trace_stiff_phase"] = float(trace[screwing].mean()) if screwing.any() else None
     if out["trace_compliant_phase"] and out["trace_stiff_phase"] is not None:
         out["ratio"] = out["trace_stiff_phase"] / max(out["trace_compliant_phase"], 1e-9)
@@ -247,6 +257,8 @@ def evaluate_model_trials(trials_dir, model_path, progress=print) -> dict:
               "ratio_min": float(np.min(ratios)) if ratios else None,
               "screwed_home": sum(r["screwed_home"] for r in assemble), "assemble_trials": len(assemble),
               "unseen_compliant": {s: (sum(bool(v) for v in vs), len(vs)) for s, vs in unseen.items()},
+              "stiff_before_capture": (sum(bool(r["stiff_before_capture"]) for r in assemble),
+                                       sum(r["stiff_before_capture"] is not None for r in assemble)),
               "max_command_mismatch_n": max((r["command_mismatch_n"] or 0.0) for r in rows) if rows else None}
     return {"trials": rows, "totals": totals, "_replays": keep, "_model": model}
 

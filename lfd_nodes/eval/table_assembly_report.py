@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from lfd_nodes.eval.plots import _save
-from lfd_nodes.eval.table_assembly import (demo_phases, evaluate_model_trials, leg_association,
+from lfd_nodes.eval.table_assembly import (BEFORE_CAPTURE_S, demo_phases, evaluate_model_trials, leg_association,
                                            read_trial, recovery, teacher_truth)
 
 import matplotlib.pyplot as plt  # noqa: E402  (plots set the Agg backend)
@@ -308,13 +308,16 @@ def write_report(summary, path) -> Path:
         L += [f"### {name}", "",
               f"{t['n_trials']} trials; legs screwed home {t['screwed_home']}/{t['assemble_trials']}; "
               f"trace ratio mean {_fmt(t['ratio_mean'])}, min {_fmt(t['ratio_min'])}; unseen compliant "
-              f"{t['unseen_compliant']}; model level {t['levels']['level']:.1f} N/m; replay vs recorded "
+              f"{t['unseen_compliant']}; stiff in the {BEFORE_CAPTURE_S:g} s before a capture (the leg placed over "
+              f"its thread, §1.4.3) {tuple(t.get('stiff_before_capture', ()))}; "
+              f"model level {t['levels']['level']:.1f} N/m; replay vs recorded "
               f"command, max |diff| {_fmt(t['max_command_mismatch_n'], 6)} N", "",
-              "| bag | scenario | leg | captured | home | trace compliant | trace stiff | ratio | trace pushed (mean) | compliant pushed |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+              "| bag | scenario | leg | captured | home | trace compliant | trace before capture | trace stiff | ratio | trace pushed (mean) | compliant pushed |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
         for m in r["trials"]:
             L.append(f"| {m['bag']} | {m['scenario']} | {m['leg']} | {m['captured']} | {m['screwed_home']} | "
-                     f"{_fmt(m['trace_compliant_phase'], 1)} | {_fmt(m['trace_stiff_phase'], 1)} | "
+                     f"{_fmt(m['trace_compliant_phase'], 1)} | {_fmt(m.get('trace_before_capture'), 1)} | "
+                     f"{_fmt(m['trace_stiff_phase'], 1)} | "
                      f"{_fmt(m['ratio'])} | {_fmt(m.get('trace_push_mean'), 1)} | {m['compliant_while_pushed']} |")
         L.append("")
     for key, cap in (("reproduction", "influences and stiffness in reproduction (Fig. 5.5)"),
