@@ -596,6 +596,63 @@ class GaussianHMM(EstimatorMixin):
         return model
 
 
+def left_to_right_init(X, lengths, n_states: int, *, progress=None, reg_covar: float = 1e-6, random_state=None,
+                       min_transition: float = 1e-6, n_init: int = 5) -> "GaussianHMM":
+    """A left-to-right (Bakis) starting point for Baum-Welch (Rabiner 1989 §IV.E; thesis Fig. 4.8).
+
+    Every sequence is cut into ``n_states`` runs of equal duration (or, with
+    ``progress``, (N,) non-negative increments per sample, of equal shares of
+    the sequence's summed progress, e.g. time and path length mixed); state
+    ``i`` starts as the Gaussian of the i-th runs pooled over the sequences,
+    ``π = e_0``, and ``a_ii = 1 - 1/L``, ``a_i,i+1 = 1/L`` with ``L`` the mean
+    run length (the last state absorbing); every other transition is 0.
+    Baum-Welch keeps a zero transition zero (its ``ξ`` is 0), so the fitted
+    model stays left-to-right up to the ``min_transition`` floor of the
+    M-step. Only the order of the samples in time is used: nothing says
+    what a phase is.
+
+    Returns
+    -------
+    GaussianHMM with ``startprob_``, ``transmat_``, ``means_``, ``covars_`` set
+    (fit it with ``fit(X, lengths, init=False)``, or pass it as the ``init`` of
+    :meth:`lfd_nodes.learning.phmm.ParametricHMM.fit`).
+    """
+    X = _gauss.check_data(X, lengths=lengths)
+    lengths = check_lengths(lengths, X.shape[0])
+    k = int(n_states)
+    if k < 1 or np.any(lengths < k):
+        raise LearningError(f"left-to-right init: every sequence needs at least n_states={k} samples, "
+                            f"got lengths {lengths.tolist()}")
+    if progress is None:
+        labels = np.concatenate([np.minimum((np.arange(n) * k) // n, k - 1) for n in lengths])
+    else:
+        progress = np.asarray(progress, dtype=float)
+        if progress.shape != (X.shape[0],) or not np.all(np.isfinite(progress)) or np.any(progress < 0):
+            raise LearningError(f"progress must be {X.shape[0]} finite values >= 0, got shape {progress.shape}")
+        labels, start = [], 0
+        for n in lengths:
+            c = np.cumsum(progress[start:start + n])
+            c = c / c[-1] if c[-1] > 0 else np.arange(1, n + 1) / n
+            labels.append(np.minimum((c * k - 1e-9).astype(int), k - 1).clip(0))
+            start += n
+        labels = np.concatenate(labels)
+        if np.unique(labels).size < k:
+            raise LearningError(f"left-to-right init: progress leaves a state without samples ({k} states)")
+    _, means, covars = _initial_params_from_labels(X, labels, k, reg_covar)
+    run = float(np.mean(lengths)) / k
+    trans = np.zeros((k, k))
+    for i in range(k - 1):
+        trans[i, i], trans[i, i + 1] = 1.0 - 1.0 / run, 1.0 / run
+    trans[k - 1, k - 1] = 1.0
+    model = GaussianHMM(n_states=k, reg_covar=reg_covar, random_state=random_state,
+                        min_transition=min_transition, n_init=n_init)
+    model._validate_hyper(X.shape[0])
+    model.startprob_ = np.eye(k)[0]
+    model.transmat_ = trans
+    model.means_, model.covars_ = means, covars
+    return model
+
+
 @dataclass(frozen=True)
 class BICRow:
     """One row of :func:`select_n_states_by_bic`'s table."""

@@ -154,7 +154,7 @@ class ParametricHMM(EstimatorMixin):
         return X, lengths, (thetas - self.theta_mean_) / self.theta_scale_
 
     # -- fit ------------------------------------------------------------------------
-    def fit(self, X, thetas, lengths=None):
+    def fit(self, X, thetas, lengths=None, *, init=None):
         """Fit by Baum–Welch with the parametric M-step of Eq. (4.15).
 
         Parameters
@@ -164,6 +164,12 @@ class ParametricHMM(EstimatorMixin):
         thetas : array_like, shape (M, P) or (M,)
             Task parameter of each demonstration.
         lengths : array_like of int, shape (M,), optional
+        init : GaussianHMM-like, optional
+            Starting ``startprob_``, ``transmat_``, ``means_`` (at the mean θ,
+            W = 0) and ``covars_`` with ``n_states`` states, e.g.
+            :func:`lfd_nodes.learning.hmm.left_to_right_init` (the left-to-right
+            PHMM of thesis Fig. 4.8: zero transitions stay zero); default the
+            plain HMM's k-means start (ergodic).
 
         Returns
         -------
@@ -183,8 +189,12 @@ class ParametricHMM(EstimatorMixin):
         p = thetas.shape[1]
 
         # Start from a plain HMM's k-means initialisation, W = 0 (Eq. (4.12) at the mean θ).
-        init = GaussianHMM(n_states=self.n_states, reg_covar=self.reg_covar, random_state=self.random_state,
-                           min_transition=self.min_transition, n_init=self.n_init).init_from_data(X, lengths)
+        if init is None:
+            init = GaussianHMM(n_states=self.n_states, reg_covar=self.reg_covar, random_state=self.random_state,
+                               min_transition=self.min_transition, n_init=self.n_init).init_from_data(X, lengths)
+        elif np.shape(getattr(init, "means_", None)) != (self.n_states, d):
+            raise LearningError(f"init has means of shape {np.shape(getattr(init, 'means_', None))}, "
+                                f"expected ({self.n_states}, {d})")
         self.startprob_, self.transmat_, self.covars_ = init.startprob_, init.transmat_, init.covars_
         self.W_ = np.zeros((init.means_.shape[0], d, p))
         self.mu_bar_ = init.means_ - self.W_ @ self.theta_mean_
