@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from lfd_nodes.jobs.learn_pouring import THETA, learn_pouring, segment_drinks
+from lfd_nodes.jobs.learn_pouring import PHMM_STATES, THETA, learn_pouring, segment_drinks
 from lfd_nodes.jobs.pouring import PHMM_EXECUTION, dataset_plan
 from lfd_nodes.learning.hmm import GaussianHMM
 from lfd_nodes.learning.model_io import load_model, read_header
@@ -144,7 +144,11 @@ def test_learning_job_on_the_closed_loop_execution(execution, tmp_path):
     d = len(header["features"]["columns"])
     # only joint 6 moves in these demonstrations: the others are held, not modelled
     assert header["features"]["joints"] == ["joint_6"] and len(header["features"]["held_joints"]) == 5
-    assert d == 3 + 2 and phmm.at(thetas[0]).means_.shape == (3, d)
+    assert d == 3 + 2 and phmm.at(thetas[0]).means_.shape == (PHMM_STATES, d)
     assert header["start"]["hold_s"] == 0.6 and header["theta"]["window_s"] == [0.3, 0.6]
     assert 0 < header["limits"]["max_step"][0] < 0.5
     assert header["scaling"]["columns"] == header["features"]["columns"]
+    # both models left-to-right (thesis Fig. 4.8); GMRa's forward variable on the wrench
+    assert header["topology"] == "left_to_right" and header["gmra"]["forward_inputs"] == "wrench"
+    for m in (hmm, phmm):
+        assert np.all(np.tril(m.transmat_, -1) < 1e-3) and m.startprob_[0] > 0.99

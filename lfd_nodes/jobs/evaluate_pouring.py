@@ -206,7 +206,8 @@ def run_evaluation(dataset, results, *, parallel=2, command="", progress=print) 
     teacher = teacher_facts(dataset)
     sets = plan_sets(teacher)
     trials_dir = results / "trials"
-    base = ensure_domain_id() + 1
+    own = ensure_domain_id()
+    base = own + 1
     jobs, plans = [], {}
     for b, (bottle, items) in enumerate(sets.items()):
         plan = {"bottle": bottle, "initial_conditions": [{"fill_ml": f} for _, f in items],
@@ -214,7 +215,8 @@ def run_evaluation(dataset, results, *, parallel=2, command="", progress=print) 
         pp = results / f"plan_{bottle}.json"
         pp.write_text(json.dumps(plan, indent=1))
         plans[bottle] = plan
-        for m_i, m in enumerate(MODELS):
+        for m in ("phmm", "hmm"):             # the PHMM first: the main target
+            m_i = MODELS.index(m)
             name = f"{m}_{bottle}"
             out = trials_dir / name
             if (out / "outcomes.json").exists():
@@ -222,7 +224,8 @@ def run_evaluation(dataset, results, *, parallel=2, command="", progress=print) 
                 continue
             argv = [sys.executable, "-m", "lfd_nodes.jobs.evaluate_pouring", "--trials", "--model",
                     str(models_dir / f"{m}.npz"), "--out", str(out), "--plan", str(pp)]
-            env = dict(os.environ, ROS_DOMAIN_ID=str(base + 2 * b + m_i))
+            # one graph at a time: every graph in the job's own domain (base + i could be another user's)
+            env = dict(os.environ, ROS_DOMAIN_ID=str(own if parallel == 1 else base + 2 * b + m_i))
             jobs.append((name, argv, env, results / f"trials_{name}.log"))
     t1 = time.monotonic()
     codes = run_processes(jobs, parallel, progress)

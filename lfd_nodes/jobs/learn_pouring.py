@@ -76,13 +76,43 @@ the condition number of the standardised ``[θ 1]`` design, so the choice
 is visible; a θ off the training line (a bottle whose lever differs) then
 moves the means by the average of the two components' predictions.
 
-Learning rate (chosen before any result was looked at)
--------------------------------------------------------
-25 Hz (:data:`DEFAULT_RATE_HZ`, the mean of 40 ticks): a drink's phases
-last ≥ 0.5 s (≥ 12 samples), the compensation filter passes 0–4 Hz
-(Nyquist 12.5 Hz is 3× that), and ``q(t+1) - q(t)`` stays well above the
-joint noise while the bottle turns at ≥ 5°/s (0.2° per step). Half the
-ball-in-box rate keeps the 15-D full-covariance BIC sweep affordable.
+Learning rate (25 Hz first; 5 Hz since session 3, after reproductions)
+-----------------------------------------------------------------------
+25 Hz was chosen before any result was looked at (a drink's phases last
+≥ 0.5 s, the filter passes 0–4 Hz). At 25 Hz a 10 s pour is 250 steps, the
+self-transitions are 0.99–0.995 and each step moves q by a fraction of a
+state's width, so GMRa's forward variable, once a state explains the
+inputs, leaks to the next at ~1 % a step and the mixture's output barely
+moves the arm: the reproduction stalled in whatever state it was in (the
+session-2 failure: the bottle never came back). At 5 Hz (the mean of 200
+ticks, :data:`DEFAULT_RATE_HZ`; still above 2× the 0–1 Hz band of the
+person's handle motion) the same phases take 5× fewer steps, the
+transitions out of a state are 5× likelier per step, and the measured
+offline reproductions (:mod:`lfd_nodes.eval.pouring_offline`) returned the
+bottle in every inside-range drink (README, pouring section).
+
+Topology (session 3, thesis Fig. 4.8)
+-------------------------------------
+Both models are LEFT-TO-RIGHT (:data:`TOPOLOGY`): the thesis's PHMM
+"encode[s] the task through a simple left-to-right topology" (§4.4.2.1,
+Fig. 4.8). Baum-Welch starts from
+:func:`lfd_nodes.learning.hmm.left_to_right_init` with :func:`time_and_path`
+(each drink cut into equal shares of half its duration and half its joint
+path, so the quick tilt and the quick return get states of their own; only
+the samples' order and q are used, no phase label), π on the first state,
+transitions only to the state itself or the next. The HMM's number of
+states is chosen by BIC over left-to-right fits
+(:func:`left_to_right_bic_sweep`, free parameters counted as
+:func:`left_to_right_parameters`); the PHMM has :data:`PHMM_STATES` states.
+GMRa's forward variable sees the selected wrench only
+(:data:`FORWARD_INPUTS` ``"wrench"``, header ``gmra.forward_inputs``,
+:class:`lfd_nodes.control.next_position.PerceptionGMRa`) while Eq. (4.11)
+regresses q(t+1) on every input: with q in the forward variable a narrow
+pouring state explains the robot's own still q so well that no transition
+ever wins (measured: 0 returns in 3 of 3 trials with 5–12 states), while
+the load leaving the bottle — Fz and Tx rising, the thesis's θ
+components — is what tells the pour is over, and is what the person's
+100 ml is in the robot's senses.
 
 Modelled joints (chosen after the first reproductions through the graph)
 -----------------------------------------------------------------------
@@ -110,6 +140,7 @@ import argparse
 import math
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -119,13 +150,17 @@ from lfd_nodes.bag.dataset import DatasetError, load_dataset
 from lfd_nodes.bag.metadata import config_hash, git_sha
 from lfd_nodes.jobs.learn import HMM_SETTINGS, _selection_tables, bic_sweep, standardise
 from lfd_nodes.learning.errors import LearningError
+from lfd_nodes.learning.errors import ConvergenceWarning
+from lfd_nodes.learning.hmm import GaussianHMM, left_to_right_init
 from lfd_nodes.learning.model_io import save_model
 from lfd_nodes.learning.phmm import ParametricHMM
 from lfd_nodes.learning.selection import mifs_u
 
-DEFAULT_RATE_HZ = 25.0
-DEFAULT_STATES = (2, 8)
-PHMM_STATES = 3            # thesis §4.4.2.1, Fig. 4.8
+DEFAULT_RATE_HZ = 5.0     # module docstring: "Learning rate"
+DEFAULT_STATES = (2, 10)   # left-to-right BIC at 5 Hz: interior minimum at 8 (README)
+PHMM_STATES = 4            # thesis §4.4.2.1, Fig. 4.8: 3; 4 since session 3 (module docstring: "Topology")
+TOPOLOGY = "left_to_right"   # both models (module docstring: "Topology")
+FORWARD_INPUTS = "wrench"    # GMRa's forward variable on the perceptions only (module docstring: "Topology")
 PHMM_RIDGE = 0.05          # relative ridge on W in standardised θ (module docstring)
 THETA = ("Fz", "Tx")       # thesis §4.4.2.1: θ_m = [F_z^1, T_x^1]
 THETA_REST_S = 0.3         # s of rest averaged for θ (learner: just before the onset)
@@ -192,6 +227,63 @@ def pouring_columns(wrench, q, selected) -> np.ndarray:
     return np.hstack([wrench[:-1, list(selected)], q[:-1], q[1:]])
 
 
+def time_and_path(z, lengths, q_columns) -> np.ndarray:
+    """Per-sample progress for :func:`~lfd_nodes.learning.hmm.left_to_right_init`: half
+    the sequence's duration and half its joint path length (|Δq| summed over
+    ``q_columns`` of the standardised ``z``), so the initial states share both
+    out evenly and a quick motion (the tilt, the return) gets states of its
+    own instead of sharing one with a long slow phase (module docstring:
+    "Topology"). Uses only the order of the samples and q: no phase label."""
+    out, start = [], 0
+    for n in np.asarray(lengths, dtype=int):
+        q = z[start:start + n][:, q_columns]
+        dq = np.r_[0.0, np.abs(np.diff(q, axis=0)).sum(axis=1)]
+        path = dq / dq.sum() if dq.sum() > 0 else np.zeros(n)
+        out.append(0.5 * path + 0.5 / n)
+        start += n
+    return np.concatenate(out)
+
+
+def left_to_right_parameters(n_states: int, dim: int) -> int:
+    """Free parameters of a left-to-right full-covariance HMM: one exit probability
+    per state but the last (π is fixed at the first state), K means, K covariances."""
+    return (n_states - 1) + n_states * dim + n_states * dim * (dim + 1) // 2
+
+
+def fit_left_to_right(z, lengths, n_states, *, q_columns, seed) -> GaussianHMM:
+    """A left-to-right :class:`GaussianHMM` by Baum-Welch from
+    :func:`~lfd_nodes.learning.hmm.left_to_right_init` with :func:`time_and_path`."""
+    init = left_to_right_init(z, lengths, n_states, progress=time_and_path(z, lengths, q_columns),
+                              reg_covar=HMM_SETTINGS["reg_covar"], random_state=seed)
+    hmm = GaussianHMM(n_states=n_states, random_state=seed, **HMM_SETTINGS)
+    hmm.startprob_, hmm.transmat_ = init.startprob_, init.transmat_
+    hmm.means_, hmm.covars_ = init.means_, init.covars_
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        return hmm.fit(z, lengths, init=False)
+
+
+def left_to_right_bic_sweep(z, lengths, n_states_range, *, q_columns, seed, progress):
+    """:func:`lfd_nodes.jobs.learn.bic_sweep` for left-to-right HMMs (BIC with
+    :func:`left_to_right_parameters`); returns (best model, rows as dicts)."""
+    lo, hi = n_states_range
+    rows, best, best_bic = [], None, np.inf
+    for n_states in range(lo, hi + 1):
+        t0 = time.monotonic()
+        model = fit_left_to_right(z, lengths, n_states, q_columns=q_columns, seed=seed)
+        ll = float(model.score(z, lengths))
+        n_p = left_to_right_parameters(n_states, z.shape[1])
+        bic = -2.0 * ll + n_p * math.log(z.shape[0])
+        rows.append({"n_states": n_states, "log_likelihood": ll, "n_parameters": n_p, "bic": bic,
+                     "converged": bool(model.converged_), "n_iter": int(model.n_iter_),
+                     "seconds": round(time.monotonic() - t0, 3), "topology": "left_to_right"})
+        progress(f"{n_states:3d} states (left-to-right): log-likelihood {ll:12.1f}  BIC {bic:12.1f}  "
+                 f"{model.n_iter_:3d} iterations")
+        if bic < best_bic:
+            best, best_bic = model, bic
+    return best, rows
+
+
 def moving_joints(q, min_range_deg: float = MOVING_JOINT_DEG) -> list:
     """Indices of the joints whose range over ``q`` (T, J) exceeds ``min_range_deg``."""
     span = np.degrees(np.max(q, axis=0) - np.min(q, axis=0))
@@ -229,7 +321,8 @@ def thetas_of(wrench, ranges, names, *, rate_hz: float, rest_s: float = THETA_RE
 
 
 def learn_pouring(dataset_folder, out_dir, *, rate_hz=DEFAULT_RATE_HZ, n_states_range=DEFAULT_STATES,
-                  k=3, seed=0, phmm_states=PHMM_STATES, ridge=PHMM_RIDGE, progress=print) -> dict:
+                  k=3, seed=0, phmm_states=PHMM_STATES, ridge=PHMM_RIDGE, topology=TOPOLOGY,
+                  progress=print) -> dict:
     """Learn both models from ``dataset_folder`` into ``out_dir`` (see the module docstring).
 
     Returns a report dict (the two headers' main facts and the model paths).
@@ -285,8 +378,10 @@ def learn_pouring(dataset_folder, out_dir, *, rate_hz=DEFAULT_RATE_HZ, n_states_
              "start (the compensation filter settles from its reset; the PHMM's θ window), then runs GMRa"}
     common = {"model_format": MODEL_FORMAT, "start": start, "model_format_version": MODEL_FORMAT_VERSION, "rig": "pouring",
               "learning_rate_hz": data.rate_hz, "decimation": data.decimation, "features": features,
-              "gmra": {"forward_inputs": "all", "note": "Eq. (4.9) on every input (wrench and q); 'wrench': "
-                       "lfd_nodes.control.next_position.PerceptionGMRa"},
+              "gmra": {"forward_inputs": FORWARD_INPUTS, "note": "'wrench': Eq. (4.9) on the selected wrench "
+                       "only, Eq. (4.11) on every input (lfd_nodes.control.next_position.PerceptionGMRa; module "
+                       "docstring 'Topology'); 'all': Eq. (4.9) on every input (wrench and q)"},
+              "topology": topology,
               "limits": {"max_step": max_step, "margin": STEP_MARGIN, "q_range": q_range,
                          "definition": "rad per learning step per modelled joint: STEP_MARGIN x the largest "
                                        "|q(t+1) - q(t)| of the train data; q_range: [lower, upper] rad per "
@@ -296,7 +391,12 @@ def learn_pouring(dataset_folder, out_dir, *, rate_hz=DEFAULT_RATE_HZ, n_states_
     # 2. (a) the HMM on the drinks of the train executions (each drink a sequence)
     X, lengths = _stack(data, selected, drinks, jidx)
     z, mean, scale = standardise(X)
-    hmm, bic_rows = bic_sweep(z, lengths, tuple(n_states_range), seed=seed, progress=progress)
+    jcols = list(range(len(selected), len(selected) + len(jidx)))      # q(t) columns
+    if topology == "left_to_right":
+        hmm, bic_rows = left_to_right_bic_sweep(z, lengths, tuple(n_states_range), q_columns=jcols, seed=seed,
+                                                progress=progress)
+    else:
+        hmm, bic_rows = bic_sweep(z, lengths, tuple(n_states_range), seed=seed, progress=progress)
     progress(f"HMM: BIC pick {hmm.n_states} states")
     config = {"dataset": str(folder), "rate_hz": data.rate_hz, "n_states_range": list(n_states_range),
               "k": k, "seed": seed, "hmm": HMM_SETTINGS}
@@ -319,9 +419,12 @@ def learn_pouring(dataset_folder, out_dir, *, rate_hz=DEFAULT_RATE_HZ, n_states_
     thetas = thetas_of(data.inputs[s], ranges, names, rate_hz=data.rate_hz)
     Xp, lengths_p = _stack(data, selected, [ranges if i == d else [] for i in range(data.n_demos)], jidx)
     zp = (Xp - mean) / scale      # the HMM's scaling: one layout for both models
+    init = (left_to_right_init(zp, lengths_p, phmm_states, progress=time_and_path(zp, lengths_p, jcols),
+                               reg_covar=HMM_SETTINGS["reg_covar"], random_state=seed)
+            if topology == "left_to_right" else None)
     phmm = ParametricHMM(n_states=phmm_states, ridge=ridge, random_state=seed,
                          reg_covar=HMM_SETTINGS["reg_covar"], max_iter=HMM_SETTINGS["max_iter"],
-                         tol=HMM_SETTINGS["tol"], n_init=HMM_SETTINGS["n_init"]).fit(zp, thetas, lengths_p)
+                         tol=HMM_SETTINGS["tol"], n_init=HMM_SETTINGS["n_init"]).fit(zp, thetas, lengths_p, init=init)
     corr = float(np.corrcoef(thetas.T)[0, 1]) if len(thetas) > 2 else float("nan")
     psi = np.hstack([(thetas - thetas.mean(0)) / np.where(thetas.std(0) > 0, thetas.std(0), 1.0),
                      np.ones((len(thetas), 1))])

@@ -1,0 +1,95 @@
+"""Left-to-right (Bakis) HMM/PHMM start (hmm.left_to_right_init) and the pouring learner's use of it."""
+
+import numpy as np
+import pytest
+
+from lfd_nodes.jobs.learn_pouring import fit_left_to_right, left_to_right_parameters, time_and_path
+from lfd_nodes.learning.errors import LearningError
+from lfd_nodes.learning.hmm import GaussianHMM, left_to_right_init
+from lfd_nodes.learning.phmm import ParametricHMM
+
+# three phases per sequence: a long rest at 0, a QUICK ramp 0 -> 6, a long hold at 6
+# (column 0 is "q", column 1 a noisy perception)
+
+
+def _sequences(n_seq=4, seed=0, offsets=None):
+    rng = np.random.default_rng(seed)
+    Xs, lengths = [], []
+    for m in range(n_seq):
+        rest, ramp, hold = 40 + rng.integers(0, 10), 6, 50 + rng.integers(0, 10)
+        q = np.r_[np.zeros(rest), np.linspace(0.0, 6.0, ramp), np.full(hold, 6.0)]
+        off = 0.0 if offsets is None else offsets[m]
+        x = np.column_stack([q + 0.005 * rng.standard_normal(q.size),
+                             off + 0.3 * q + 0.2 * rng.standard_normal(q.size)])
+        Xs.append(x)
+        lengths.append(q.size)
+    return np.vstack(Xs), np.asarray(lengths)
+
+
+def test_init_is_banded_and_starts_in_the_first_state():
+    X, lengths = _sequences()
+    m = left_to_right_init(X, lengths, 4)
+    assert m.startprob_.tolist() == [1.0, 0.0, 0.0, 0.0]
+    assert np.allclose(np.tril(m.transmat_, -1), 0.0) and np.allclose(np.triu(m.transmat_, 2), 0.0)
+    assert m.transmat_[-1, -1] == 1.0 and np.allclose(m.transmat_.sum(axis=1), 1.0)
+    # equal durations: the first state's mean is the start of the rest, the last the hold
+    assert m.means_[0, 0] == pytest.approx(0.0, abs=0.1) and m.means_[-1, 0] == pytest.approx(6.0, abs=0.1)
+
+
+def test_fit_stays_left_to_right():
+    X, lengths = _sequences()
+    init = left_to_right_init(X, lengths, 3, reg_covar=1e-3)
+    hmm = GaussianHMM(n_states=3, reg_covar=1e-3, max_iter=30)
+    hmm.startprob_, hmm.transmat_, hmm.means_, hmm.covars_ = init.startprob_, init.transmat_, init.means_, init.covars_
+    hmm.fit(X, lengths, init=False)
+    assert np.all(np.tril(hmm.transmat_, -1) < 1e-4), hmm.transmat_
+    assert hmm.startprob_[0] > 0.99
+    assert np.all(np.diff(hmm.means_[:, 0]) > 0)         # the states follow the sequence in order
+
+
+def test_time_and_path_gives_the_quick_ramp_a_state_of_its_own():
+    X, lengths = _sequences()
+    by_time = left_to_right_init(X, lengths, 3)
+    by_both = left_to_right_init(X, lengths, 3, progress=time_and_path(X, lengths, [0]))
+    # by time alone the state nearest the ramp (q ~ 3) mixes the rest and the hold (wide in q);
+    # with the path share it sits on the ramp
+    def nearest_sd(m):
+        i = int(np.argmin(np.abs(m.means_[:, 0] - 3.0)))
+        return abs(m.means_[i, 0] - 3.0), float(np.sqrt(m.covars_[i, 0, 0]))
+
+    d_time, sd_time = nearest_sd(by_time)
+    d_both, sd_both = nearest_sd(by_both)
+    assert sd_time > 2.0 and d_both < 1.0 and sd_both < 1.5, (d_time, sd_time, d_both, sd_both)
+    p = time_and_path(X, lengths, [0])
+    assert p.shape == (X.shape[0],) and np.all(p >= 0)
+    assert p[:lengths[0]].sum() == pytest.approx(1.0)    # half time, half path per sequence
+
+
+def test_phmm_from_a_left_to_right_start():
+    offsets = [-1.0, -0.3, 0.4, 1.1]
+    X, lengths = _sequences(offsets=offsets, seed=3)
+    thetas = np.array(offsets)[:, None]
+    init = left_to_right_init(X, lengths, 3, progress=time_and_path(X, lengths, [0]), reg_covar=1e-3)
+    phmm = ParametricHMM(n_states=3, reg_covar=1e-3, max_iter=30, ridge=1e-3).fit(X, thetas, lengths, init=init)
+    assert np.all(np.tril(phmm.transmat_, -1) < 1e-4)
+    # the perception column moves with θ one for one in every state (Eq. (4.12))
+    np.testing.assert_allclose(phmm.W_[:, 1, 0], 1.0, atol=0.15)
+    with pytest.raises(LearningError, match="init has means"):
+        ParametricHMM(n_states=2).fit(X, thetas, lengths, init=init)
+
+
+def test_init_errors_name_the_problem():
+    X, lengths = _sequences(n_seq=2)
+    with pytest.raises(LearningError, match="at least n_states"):
+        left_to_right_init(X[:5], [2, 3], 3)
+    with pytest.raises(LearningError, match="progress must be"):
+        left_to_right_init(X, lengths, 3, progress=np.ones(3))
+    with pytest.raises(LearningError, match="progress must be"):
+        left_to_right_init(X, lengths, 3, progress=-np.ones(X.shape[0]))
+
+
+def test_bic_counts_and_fit_helper():
+    assert left_to_right_parameters(3, 2) == 2 + 6 + 9
+    X, lengths = _sequences(seed=5)
+    hmm = fit_left_to_right(X, lengths, 3, q_columns=[0], seed=0)
+    assert hmm.n_states == 3 and np.all(np.tril(hmm.transmat_, -1) < 1e-4)
