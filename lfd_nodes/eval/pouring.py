@@ -275,45 +275,5 @@ def volumes_bar(groups, teacher_ml, path) -> Path:
     return _save(fig, path)
 
 
-def run_policy_drink(rig, policy, fill_ml, seed: int, *, cap_s: float = 15.0, command_delay_ticks: int = 2,
-                     start_time: float = 1.0) -> dict:
-    """One reproduction drink in ONE process (no ROS): the rig at 1 ms, the
-    stand-in filter of :func:`lfd_nodes.teachers.pouring.run_pouring_execution`
-    (static/dynamic compensation of the nominal gripper + empty bottle on the
-    noise-free wrench, no low-pass), ``policy`` (a :class:`NextPositionPolicy`)
-    answering every tick, its command applied ``command_delay_ticks`` later.
-    For tests and quick checks; the evaluation's trials run through the graph.
-    Returns poured ml, q6 (deg, per tick) and the policy's h per model step."""
-    import collections
-
-    from lfd_nodes.signal.compensation import ForceCompensator, ToolParameters
-    from lfd_nodes.sim.kinematics import ArmKinematics
-    from lfd_nodes.sim.rig import JointCommand
-
-    rig.reset({"fill_ml": float(fill_ml)}, seed=seed)
-    mass, com, inertia = rig.rigid_payload(rig.nominal_payload)
-    compensator = ForceCompensator(ToolParameters(mass=mass, com=com, inertia=inertia), np.zeros(6))
-    kin = ArmKinematics()
-    policy.reset()
-    n = len(rig.joint_names)
-    nan = np.full(n, np.nan)
-    hold = JointCommand(position=nan, velocity=np.zeros(n))
-    in_flight = collections.deque([rig.hold_command()] * command_delay_ticks)
-    q6, hs = [], []
-    steps = 0
-    for k in range(int(round(cap_s / rig.dt))):
-        frame = rig.read_sensors()
-        R, _ = kin.sensor_pose(frame.position)
-        w = np.array(compensator.step(rig.true_wrench(), R))
-        target = policy.update(int(round((start_time + rig.time) * 1e9)), w, frame.position)
-        in_flight.append(hold if target is None else JointCommand(position=target, velocity=nan))
-        rig.apply_joint_command(in_flight.popleft())
-        rig.step()
-        q6.append(frame.position[5])
-        if policy.n_steps != steps:
-            steps = policy.n_steps
-            hs.append(policy.h)
-    v = rig.volumes()
-    q6 = np.degrees(np.asarray(q6) - q6[0])
-    return {"poured_ml": float(v[1] + v[2]), "spilled_ml": float(rig.spilled_ml), "q6_deg": q6,
-            "max_tilt_deg": float(np.max(np.abs(q6))), "h": np.asarray(hs), "theta": policy.theta}
+# The in-process reproduction loop is lfd_nodes.eval.pouring_offline.run_offline_pouring (the graph's
+# own filter and policy; it replaced run_policy_drink, whose stand-in filter saw the noise-free wrench).
