@@ -200,6 +200,11 @@ class PerceptionGMRa:
     on at the demonstrations' pace, and the load leaving the bottle moves it
     to the return. ``forward="all"`` (header ``gmra.forward_inputs``) is the
     thesis's plain form, :class:`lfd_nodes.learning.gmr.GMRa`.
+
+    With the session-2 ergodic 25 Hz models this alone did not make the
+    bottle come back; with the left-to-right 5 Hz models of
+    :mod:`lfd_nodes.jobs.learn_pouring` (module docstring "Topology") it is
+    the learner's default (header ``gmra.forward_inputs: wrench``).
     """
 
     def __init__(self, model, forward_idx, in_idx, out_idx, *, min_transition):
