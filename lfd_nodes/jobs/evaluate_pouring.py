@@ -281,7 +281,9 @@ def run_evaluation(dataset, results, *, parallel=2, command="", progress=print) 
                      "phmm_states": px["n_states"], "theta": {k: px["theta"][k] for k in
                                                              ("components", "training", "correlation",
                                                               "design_condition_number", "ridge", "rest_s")},
-                     "hmm_first_state": first_state, "first_state_d2_limit": round(d2_limit, 2)},
+                     "hmm_first_state": first_state, "first_state_d2_limit": round(d2_limit, 2),
+                     "topology": hx.get("topology", "ergodic"), "learning_rate_hz": rate,
+                     "forward_inputs": hx.get("gmra", {}).get("forward_inputs", "all")},
         "teacher": {**teacher, "stats": t_stats}, "trials": outcomes, "stats": stats, "targets": targets,
         "timing_s": {"learn": round(t_learn, 1), "trials": round(t_trials, 1),
                      "total": round(time.monotonic() - t0, 1)},
@@ -456,12 +458,15 @@ def write_report(s, path) -> Path:
     a("![MI](mi_bars.png) ![MIFS-U](mifs_iterations.png)\n")
     a("## Models (Figs. 4.7, 4.8, 4.11(a))\n")
     th = lr["theta"]
-    a(f"HMM: {lr['hmm_states']} states by BIC over the two train executions (the thesis: 5). PHMM: "
+    a(f"Both models {lr.get('topology', 'ergodic')}, learned at {lr.get('learning_rate_hz')} Hz; GMRa's forward "
+      f"variable on the inputs '{lr.get('forward_inputs', 'all')}' (see `lfd_nodes/jobs/learn_pouring.py`, "
+      f"'Topology' and 'Learning rate'). HMM: {lr['hmm_states']} states by BIC over the two train executions "
+      f"(the thesis: 5). PHMM: "
       f"{lr['phmm_states']} states on the four drinks of one execution, θ = {th['components']} averaged over the "
-      f"first {th['rest_s']} s of each drink; over the training drinks the two components correlate at "
+      f"{th['rest_s']} s of rest before each drink's onset; over the training drinks the two components correlate at "
       f"{th['correlation']:+.4f} (design condition number {th['design_condition_number']:.3g}): nearly collinear, "
       f"handled by standardising θ and a ridge {th['ridge']} on W (the effect split between Fz and Tx). "
-      f"The reproduction takes θ from the first {th['rest_s']} s of compensated samples of its own drink, at rest.\n")
+      f"The reproduction takes θ from its own compensated samples over [0.3, 0.6) s, at rest.\n")
     a("![models](models_over_data.png)\n")
     if "bic" in s["figures"]:
         a("![BIC](bic.png)\n")
