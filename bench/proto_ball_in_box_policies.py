@@ -11,6 +11,12 @@ rig, in-process) from the query demonstrations' start positions. Outputs: the jo
 low-passed at --fc Hz (0: raw) or, with --posout, the tilt q - q0 led by --lead s, followed by a
 gain-12/s servo on the integrated own command. A prototype, not the evaluation.
 """
+import argparse
+import pickle
+import sys
+import time
+
+import numpy as np
 from scipy.signal import butter, filtfilt
 from lfd_nodes.learning.hmm import GaussianHMM
 from lfd_nodes.learning.gmr import GMRa

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -55,8 +56,16 @@ __all__ = ["WRENCH_COMPONENTS", "DECIMATIONS", "HEADER_KEYS", "PolicySpec",
 
 #: Names of the compensated wrench components, in message order (N, N·m).
 WRENCH_COMPONENTS = WRENCH_NAMES
-#: Every output column is ``<joint>/velocity``, rad/s.
+#: An output column ``<joint>/velocity`` is that joint's velocity, rad/s (commanded as is).
 _VELOCITY_SUFFIX = "/velocity"
+#: An output column ``<joint>/pose_lead`` is the joint's angle since the episode start, rad, that the
+#: demonstrated arm reached ``output_lead_s`` later (the intended pose, :func:`lfd_nodes.jobs.learn.pose_lead`);
+#: the policy servoes its own integrated command to it (see :class:`GMRaPolicy`).
+_POSE_SUFFIX = "/pose_lead"
+OUTPUT_KINDS = {"velocity": _VELOCITY_SUFFIX, "pose": _POSE_SUFFIX}
+#: Prefix of a wrench rate candidate: ``dTy`` is the rate of ``Ty`` over ``features.rate_window_s``.
+RATE_PREFIX = "d"
+RATE_NAMES = tuple(RATE_PREFIX + n for n in WRENCH_NAMES)
 
 #: The model-header keys (dotted paths into ``header_extra``) a controller
 #: reads, and what they must hold.
@@ -65,10 +74,17 @@ HEADER_KEYS = {
     "decimation": f"one of {list(DECIMATIONS)}: each learning sample is the mean over its period, "
                   "or the value at the period's last tick",
     "features.selected": f"list of distinct names from {list(WRENCH_NAMES)}: the model's input columns, in order",
-    "features.outputs": "list of distinct '<joint>/velocity' names (rad/s): the model's output columns, in order",
+    "features.outputs": "list of distinct '<joint>/velocity' (rad/s) or, all of them, '<joint>/pose_lead' (rad) "
+                        "names: the model's output columns, in order",
     "scaling.mean": "I+O floats, per column of [features.selected, features.outputs]: model data = (raw - mean) / scale",
     "scaling.scale": "I+O floats > 0, same columns",
 }
+# Optional: "features.rate_window_s" (s; needed when features.selected names a rate 'dFx'..'dTz'),
+# "servo.gain_per_s" (1/s; the pose servo's gain, default DEFAULT_SERVO_GAIN_PER_S).
+#: Gain [1/s] of the servo from the policy's own integrated command to a pose output: the
+#: teleoperation's arm-to-handle servo of the demonstrations (teachers/haptic_device.PoseMapping, 12/s),
+#: so the arm follows a learned pose with the lag it had when it was demonstrated.
+DEFAULT_SERVO_GAIN_PER_S = 12.0
 # Checked when present: they must agree with the layout above.
 _OPTIONAL_LAYOUT_KEYS = ("features.columns", "scaling.columns", "features.input_columns",
                          "features.output_columns")
@@ -133,17 +149,34 @@ class PolicySpec:
     scale_mean: np.ndarray
     scale_std: np.ndarray
     decimation: str = "mean"
+    rate_window_s: float | None = None
+    output_kind: str = "velocity"
+    servo_gain_per_s: float = DEFAULT_SERVO_GAIN_PER_S
     input_index: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self):
         rate = self.learning_rate_hz
         if isinstance(rate, bool) or not isinstance(rate, numbers.Real) or not math.isfinite(rate) or rate <= 0:
             _fail("learning_rate_hz", f"must be a number > 0, got {rate!r}")
+        window = self.rate_window_s
+        if window is not None and (isinstance(window, bool) or not isinstance(window, numbers.Real)
+                                   or not math.isfinite(window) or not 0 < window <= 10.0
+                                   or round(window * rate) < 1):
+            _fail("features.rate_window_s", f"must be a number of s in (0, 10] spanning at least one learning "
+                                            f"period (1/{rate!r} s), got {window!r}")
+        candidates = WRENCH_NAMES + (RATE_NAMES if window is not None else ())
         inputs = self.selected_inputs
         if (not isinstance(inputs, (list, tuple)) or not inputs
-                or any(n not in WRENCH_NAMES for n in inputs) or len(set(inputs)) != len(inputs)):
+                or any(n not in candidates for n in inputs) or len(set(inputs)) != len(inputs)):
             _fail("features.selected", f"must be a non-empty list of distinct names from "
-                                       f"{list(WRENCH_NAMES)}, got {inputs!r}")
+                                       f"{list(candidates)}"
+                                       f"{'' if window is not None else ' (rates need features.rate_window_s)'}"
+                                       f", got {inputs!r}")
+        if self.output_kind not in OUTPUT_KINDS:
+            _fail("features.outputs", f"kind must be one of {list(OUTPUT_KINDS)}, got {self.output_kind!r}")
+        gain = self.servo_gain_per_s
+        if isinstance(gain, bool) or not isinstance(gain, numbers.Real) or not math.isfinite(gain) or gain <= 0:
+            _fail("servo.gain_per_s", f"must be a number > 0 (1/s), got {gain!r}")
         outputs = self.outputs
         if (not isinstance(outputs, (list, tuple)) or not outputs
                 or any(not isinstance(n, str) or not n for n in outputs) or len(set(outputs)) != len(outputs)):
@@ -161,7 +194,15 @@ class PolicySpec:
         s(self, "outputs", tuple(outputs))
         s(self, "scale_mean", mean)
         s(self, "scale_std", std)
-        s(self, "input_index", np.array([WRENCH_NAMES.index(c) for c in inputs], dtype=np.intp))
+        s(self, "rate_window_s", None if window is None else float(window))
+        s(self, "servo_gain_per_s", float(gain))
+        # index into the per-period feature vector [wrench (6), rates (6)]
+        s(self, "input_index", np.array([candidates.index(c) for c in inputs], dtype=np.intp))
+
+    @property
+    def rate_window_periods(self) -> int:
+        """Learning periods spanned by a rate (0: no rates)."""
+        return 0 if self.rate_window_s is None else int(round(self.rate_window_s * self.learning_rate_hz))
 
     @property
     def n_inputs(self) -> int:
@@ -173,8 +214,8 @@ class PolicySpec:
 
     @property
     def columns(self) -> list:
-        """Model columns as the learner names them: inputs, then ``<joint>/velocity``."""
-        return list(self.selected_inputs) + [j + _VELOCITY_SUFFIX for j in self.outputs]
+        """Model columns as the learner names them: inputs, then ``<joint>/velocity`` (or ``/pose_lead``)."""
+        return list(self.selected_inputs) + [j + OUTPUT_KINDS[self.output_kind] for j in self.outputs]
 
     @classmethod
     def from_header(cls, extra: dict, *, source=None) -> "PolicySpec":
@@ -204,15 +245,23 @@ class PolicySpec:
                     f"model header lacks key(s) {missing} that a controller needs "
                     f"(lfd_nodes.control.gmra_policy.HEADER_KEYS)")
             outputs = _lookup(extra, "features.outputs")
-            if (not isinstance(outputs, list)
-                    or any(not isinstance(o, str) or not o.endswith(_VELOCITY_SUFFIX) for o in outputs)):
-                _fail("features.outputs", f"must be a list of '<joint>{_VELOCITY_SUFFIX}' names "
-                                          f"(this controller commands joint velocities), got {outputs!r}")
+            kind = None
+            if isinstance(outputs, list) and outputs and all(isinstance(o, str) for o in outputs):
+                kinds = {k for k, suffix in OUTPUT_KINDS.items() if all(o.endswith(suffix) for o in outputs)}
+                kind = kinds.pop() if len(kinds) == 1 else None
+            if kind is None:
+                _fail("features.outputs", f"must be a list of '<joint>{_VELOCITY_SUFFIX}' names, or of "
+                                          f"'<joint>{_POSE_SUFFIX}' names (this controller commands joint "
+                                          f"velocities), got {outputs!r}")
+            window = _lookup(extra, "features.rate_window_s")
+            gain = _lookup(extra, "servo.gain_per_s")
+            suffix = OUTPUT_KINDS[kind]
             spec = cls(learning_rate_hz=extra["learning_rate_hz"],
                        selected_inputs=_lookup(extra, "features.selected"),
-                       outputs=[o[: -len(_VELOCITY_SUFFIX)] for o in outputs],
+                       outputs=[o[: -len(suffix)] for o in outputs],
                        scale_mean=_lookup(extra, "scaling.mean"), scale_std=_lookup(extra, "scaling.scale"),
-                       decimation=extra["decimation"])
+                       decimation=extra["decimation"], rate_window_s=None if window is _MISSING else window,
+                       output_kind=kind, servo_gain_per_s=DEFAULT_SERVO_GAIN_PER_S if gain is _MISSING else gain)
             expected = spec.to_header()
             for key in _OPTIONAL_LAYOUT_KEYS:
                 value = _lookup(extra, key)
@@ -227,12 +276,17 @@ class PolicySpec:
         """The controller's keys in the learner's layout, to merge into
         ``save_model(..., header_extra=...)``."""
         i, n = self.n_inputs, self.n_inputs + self.n_outputs
-        return {"learning_rate_hz": self.learning_rate_hz, "decimation": self.decimation,
-                "features": {"selected": list(self.selected_inputs), "outputs": self.columns[i:],
-                             "columns": self.columns, "input_columns": list(range(i)),
-                             "output_columns": list(range(i, n))},
-                "scaling": {"columns": self.columns, "mean": self.scale_mean.tolist(),
-                            "scale": self.scale_std.tolist()}}
+        out = {"learning_rate_hz": self.learning_rate_hz, "decimation": self.decimation,
+               "features": {"selected": list(self.selected_inputs), "outputs": self.columns[i:],
+                            "columns": self.columns, "input_columns": list(range(i)),
+                            "output_columns": list(range(i, n))},
+               "scaling": {"columns": self.columns, "mean": self.scale_mean.tolist(),
+                           "scale": self.scale_std.tolist()}}
+        if self.rate_window_s is not None:
+            out["features"]["rate_window_s"] = self.rate_window_s
+        if self.output_kind == "pose":
+            out["servo"] = {"gain_per_s": self.servo_gain_per_s}
+        return out
 
 
 class _LWRStep:
@@ -341,6 +395,9 @@ class GMRaPolicy:
         self._dt_ns = 1e9 / control_rate_hz
         self._out_cols = np.array([self.joint_names.index(j) for j in spec.outputs], dtype=np.intp)
         self._in_idx = spec.input_index
+        self._window = spec.rate_window_periods
+        self._pose = spec.output_kind == "pose"
+        self._dt_s = 1.0 / control_rate_hz
         self._sample = spec.decimation == "sample"
         i = spec.n_inputs
         self._in_mean, self._in_std = spec.scale_mean[:i], spec.scale_std[:i]
@@ -368,10 +425,13 @@ class GMRaPolicy:
         self._origin_ns = None
         self._last_stamp_ns = None
         self._block = None
-        self._sum = np.zeros(self.spec.n_inputs)
-        self._latest = np.zeros(self.spec.n_inputs)
+        self._sum = np.zeros(6)
+        self._latest = np.zeros(6)
         self._count = 0
         self._held = np.zeros(len(self.joint_names))
+        self._history = deque(maxlen=self._window + 1)
+        self._own = np.zeros(len(self.joint_names))   # pose outputs: own command integrated since reset
+        self._target = None
         self.n_steps = 0
 
     @property
@@ -403,6 +463,10 @@ class GMRaPolicy:
             raise ValueError(f"stamp {stamp_ns} ns is not after the previous {self._last_stamp_ns} ns")
         if self._origin_ns is None:
             self._origin_ns = stamp_ns
+        if self._pose and self._last_stamp_ns is not None:
+            # the pose the arm was sent to: what was commanded since the last sample, integrated
+            ticks = max(1, int(round((stamp_ns - self._last_stamp_ns) / self._dt_ns)))
+            self._own += self._held * (ticks * self._dt_s)
         self._last_stamp_ns = stamp_ns
         tick = int(round((stamp_ns - self._origin_ns) / self._dt_ns))
         block = tick // self.period_ticks
@@ -411,27 +475,55 @@ class GMRaPolicy:
             # step on what it had, so its period is not skipped.
             self._step_model()
         self._block = block
-        self._latest = w[self._in_idx]
-        self._sum += self._latest
+        self._latest = w
+        self._sum += w
         self._count += 1
         if tick % self.period_ticks == self.period_ticks - 1:
             self._step_model()
+        if self._pose and self._target is not None:
+            self._servo()
         return self._held.copy()
 
+    def features(self, period_wrench) -> np.ndarray:
+        """The candidate features of one learning period, ``[wrench (6), rates (6)]``
+        (rates only with ``spec.rate_window_s``), from the period's decimated wrench; appends it
+        to the rate history. The learner's twin is :func:`lfd_nodes.jobs.learn.candidate_inputs`:
+        the rate of period ``j`` is ``(w_j - w_{j-W}) / (W / rate)``, ``W`` = the window in periods,
+        and 0 for the first ``W`` periods of an episode."""
+        w = np.asarray(period_wrench, dtype=float)
+        if not self._window:
+            return w
+        self._history.append(w)
+        if len(self._history) <= self._window:
+            return np.concatenate([w, np.zeros(6)])
+        rate = (w - self._history[0]) * (self.spec.learning_rate_hz / self._window)
+        return np.concatenate([w, rate])
+
     def _step_model(self):
-        x = self._latest if self._sample else self._sum / self._count
-        x = (x - self._in_mean) / self._in_std
+        f = self.features(self._latest if self._sample else self._sum / self._count)
+        x = (f[self._in_idx] - self._in_mean) / self._in_std
         y = np.asarray(self._regressor.step(x), dtype=float) * self._out_std + self._out_mean
-        qdot = np.zeros(len(self.joint_names))
-        qdot[self._out_cols] = y
-        if not np.all(np.isfinite(qdot)):
-            # A NaN velocity would mean "not commanded" downstream: stop instead.
-            self.n_nonfinite += 1
-            qdot[:] = 0.0
-        self._held = np.clip(qdot, -self.velocity_limits, self.velocity_limits)
         self.n_steps += 1
         self._sum[:] = 0.0
         self._count = 0
+        if not np.all(np.isfinite(y)):
+            # A NaN velocity would mean "not commanded" downstream: stop instead (a pose model holds).
+            self.n_nonfinite += 1
+            self._target = None
+            self._held = np.zeros(len(self.joint_names))
+            return
+        if self._pose:
+            self._target = y
+            return
+        qdot = np.zeros(len(self.joint_names))
+        qdot[self._out_cols] = y
+        self._held = np.clip(qdot, -self.velocity_limits, self.velocity_limits)
+
+    def _servo(self):
+        """Pose outputs: velocity = gain x (learned pose - own integrated command), clipped."""
+        qdot = np.zeros(len(self.joint_names))
+        qdot[self._out_cols] = self.spec.servo_gain_per_s * (self._target - self._own[self._out_cols])
+        self._held = np.clip(qdot, -self.velocity_limits, self.velocity_limits)
 
 
 @dataclass(frozen=True)

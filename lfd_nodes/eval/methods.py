@@ -71,7 +71,8 @@ def build_models(dataset_folder, models_dir, *, rig="ball_in_box", n_states_rang
     """
     import numpy as np
 
-    from lfd_nodes.jobs.learn import HMM_SETTINGS, learn, load_training_data, model_columns, standardise
+    from lfd_nodes.jobs.learn import (HMM_SETTINGS, learn, load_training_data, model_columns, standardise,
+                                      training_settings)
     from lfd_nodes.learning.gmm import GaussianMixture
     from lfd_nodes.learning.hmm import select_n_states_by_bic
     from lfd_nodes.learning.lwr import LocallyWeightedRegression
@@ -85,9 +86,7 @@ def build_models(dataset_folder, models_dir, *, rig="ball_in_box", n_states_rang
                           seed=seed, split=split, sensitivity=sensitivity, progress=progress)
     paths["hmm_bic"] = models_dir / "hmm_bic.npz"
     infos["hmm_bic"] = {"n_states": int(model.n_states), "seconds": round(time.monotonic() - t0, 1)}
-    data = load_training_data(dataset_folder, split=split, rate_hz=report["learning_rate_hz"], rig=rig,
-                              decimation=report["decimation"],
-                              output_cutoff_hz=(report["output_filter"] or {}).get("cutoff_hz"))
+    data = load_training_data(dataset_folder, split=split, rig=rig, **training_settings(report))
     selected = report["features"]["selected_indices"]
     z, mean, scale = standardise(model_columns(data, selected))
     if not (np.allclose(mean, report["scaling"]["mean"]) and np.allclose(scale, report["scaling"]["scale"])):

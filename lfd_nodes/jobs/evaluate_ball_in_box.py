@@ -87,7 +87,7 @@ def run_evaluation(dataset_folder, results_dir, *, methods=METHODS, trials_per_p
     from lfd_nodes.eval import plots
     from lfd_nodes.eval.report import open_loop_query, targets, write_report
     from lfd_nodes.eval.trials import TrialOutcome, evaluation_starts, method_statistics
-    from lfd_nodes.jobs.learn import load_training_data
+    from lfd_nodes.jobs.learn import load_training_data, training_settings
     from lfd_nodes.learning.model_io import load_model
 
     t0 = time.monotonic()
@@ -172,8 +172,7 @@ def run_evaluation(dataset_folder, results_dir, *, methods=METHODS, trials_per_p
         fig["mi_bars"] = plots.mi_bars(sel["mi_table"], results / "mi_bars.png")
         fig["mifs"] = plots.mifs_iterations(sel["steps"], results / "mifs_iterations.png")
         fig["bic"] = plots.bic_curve(report["bic"], results / "bic.png", report["n_states"], report["sensitivity"])
-        data = load_training_data(dataset_folder, split=split, rate_hz=report["learning_rate_hz"],
-                                  output_cutoff_hz=(report.get("output_filter") or {}).get("cutoff_hz"))
+        data = load_training_data(dataset_folder, split=split, **training_settings(report))
         pos = np.concatenate([np.full(n, (json.loads(md.initial_condition) if isinstance(md.initial_condition, str)
                                            else md.initial_condition or {}).get("ball_position", 0))
                               for n, md in zip(data.lengths, data.metadata)])

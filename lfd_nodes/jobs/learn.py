@@ -80,8 +80,9 @@ from pathlib import Path
 import numpy as np
 
 from lfd_nodes import __version__, topics
-from lfd_nodes.bag.dataset import DatasetError, load_dataset
+from lfd_nodes.bag.dataset import WRENCH_NAMES, DatasetError, load_dataset
 from lfd_nodes.bag.metadata import config_hash, git_sha
+from lfd_nodes.control.gmra_policy import DEFAULT_SERVO_GAIN_PER_S
 from lfd_nodes.learning.errors import LearningError
 from lfd_nodes.learning.hmm import select_n_states_by_bic
 from lfd_nodes.learning.model_io import save_model
@@ -93,6 +94,15 @@ DEFAULT_RATE_HZ = 50.0
 DEFAULT_OUTPUT_CUTOFF_HZ = 1.5
 OUTPUT_FILTER_ORDER = 2
 DEFAULT_STATES = (2, 10)
+#: What the model outputs; see "Outputs: the intended pose (option)" in the module notes.
+OUTPUT_KINDS = ("velocity", "pose")
+DEFAULT_OUTPUT_KIND = "velocity"
+#: s, how far ahead of the inputs the demonstrated pose is taken (pose outputs).
+DEFAULT_POSE_LEAD_S = 0.4
+#: s, window of the wrench rates offered to the MI selection (None: the wrench only, the default).
+DEFAULT_RATE_WINDOW_S = None
+#: s, the rate window the option was tried with (docs/ball_in_box_learning.md §5).
+RATE_WINDOW_S = 0.2
 SELECTIONS = ("mifs_u", "threshold")
 #: Factors of the learning rate of the sensitivity check.
 SENSITIVITY_FACTORS = (0.5, 2.0)
@@ -125,10 +135,20 @@ def parse_states(text) -> tuple:
     return lo, hi
 
 
-def check_settings(rate_hz, selection, k, phi, output_cutoff_hz=None):
+def check_settings(rate_hz, selection, k, phi, output_cutoff_hz=None, output_kind="velocity",
+                   pose_lead_s=DEFAULT_POSE_LEAD_S, rate_window_s=None):
     """Raise LearnError naming the setting that is out of range."""
     if not (isinstance(rate_hz, (int, float)) and np.isfinite(rate_hz) and rate_hz > 0):
         raise LearnError(f"rate_hz {rate_hz!r} must be a positive number of Hz")
+    if output_kind not in OUTPUT_KINDS:
+        raise LearnError(f"output_kind {output_kind!r} is not one of {OUTPUT_KINDS}")
+    if output_kind == "pose" and not (isinstance(pose_lead_s, (int, float)) and 0 <= pose_lead_s <= 5):
+        raise LearnError(f"pose_lead_s {pose_lead_s!r} must be a number of s in [0, 5]")
+    lowest = rate_hz * min(SENSITIVITY_FACTORS)
+    if rate_window_s is not None and not (isinstance(rate_window_s, (int, float)) and np.isfinite(rate_window_s)
+                                          and 1.0 / lowest <= rate_window_s <= 10):
+        raise LearnError(f"rate_window_s {rate_window_s!r} must be a number of s in [{1.0 / lowest:g}, 10] (at "
+                         "least one period of the lowest learning rate tried), or None for no rate candidates")
     if output_cutoff_hz is not None and not (
             isinstance(output_cutoff_hz, (int, float)) and np.isfinite(output_cutoff_hz)
             and 0 < output_cutoff_hz < 0.5 * rate_hz * min(SENSITIVITY_FACTORS)):
@@ -137,8 +157,9 @@ def check_settings(rate_hz, selection, k, phi, output_cutoff_hz=None):
                          "lowest learning rate tried), or None for the raw commands")
     if selection not in SELECTIONS:
         raise LearnError(f"selection {selection!r} is not one of {SELECTIONS}")
-    if selection == "mifs_u" and not (isinstance(k, int) and 1 <= k <= 6):
-        raise LearnError(f"k {k!r} must be an int in 1..6 (the wrench components)")
+    n_candidates = 6 if rate_window_s is None else 12
+    if selection == "mifs_u" and not (isinstance(k, int) and 1 <= k <= n_candidates):
+        raise LearnError(f"k {k!r} must be an int in 1..{n_candidates} (the candidate inputs)")
     if selection == "threshold" and not 0 < phi <= 1:
         raise LearnError(f"phi {phi!r} must be in (0, 1] (thesis §3.3.3 uses 0.4)")
 
@@ -176,13 +197,88 @@ def intended_motion(outputs, lengths, rate_hz, cutoff_hz):
     return out
 
 
-def load_training_data(folder, *, rate_hz, output_cutoff_hz=DEFAULT_OUTPUT_CUTOFF_HZ, **load):
-    """:func:`load_dataset` with the outputs replaced by :func:`intended_motion` (what the models fit)."""
+def _per_demo(values, lengths, fn):
+    out = np.empty_like(np.asarray(values, dtype=float))
+    end = 0
+    for n in np.asarray(lengths, dtype=int):
+        start, end = end, end + n
+        out[start:end] = fn(np.asarray(values[start:end], dtype=float))
+    return out
+
+
+def rate_window_periods(rate_hz, window_s) -> int:
+    """Learning periods spanned by a rate (at least 1)."""
+    return max(1, int(round(window_s * rate_hz)))
+
+
+def candidate_inputs(wrench, lengths, rate_hz, rate_window_s):
+    """The inputs offered to the MI selection: ``[wrench (6), rates (6)]`` per sample.
+
+    The rate of sample ``j`` of a demonstration is ``(w_j - w_{j-W}) / (W / rate_hz)`` with
+    ``W`` = :func:`rate_window_periods`, and 0 for its first ``W`` samples: what the controller
+    computes online from its decimated stream (:meth:`lfd_nodes.control.gmra_policy.GMRaPolicy.features`).
+    ``rate_window_s=None`` returns the wrench alone. Returns ``(values (N, 6 or 12), names)``.
+    """
+    from lfd_nodes.control.gmra_policy import RATE_NAMES
+
+    wrench = np.asarray(wrench, dtype=float)
+    if rate_window_s is None:
+        return wrench, tuple(WRENCH_NAMES)
+    w = rate_window_periods(rate_hz, rate_window_s)
+
+    def rates(x):
+        r = np.zeros_like(x)
+        r[w:] = (x[w:] - x[:-w]) * (rate_hz / w)
+        return r
+
+    return np.hstack([wrench, _per_demo(wrench, lengths, rates)]), tuple(WRENCH_NAMES) + RATE_NAMES
+
+
+def pose_lead(q, lengths, rate_hz, lead_s):
+    """The intended pose: each demonstration's joint angles since its start, ``lead_s`` ahead.
+
+    ``y_j = q_{j+L} - q_0`` with ``L = round(lead_s * rate_hz)`` (the last pose held at the end),
+    rad. The arm of a position–position teleoperation reaches the pose the person turned the handle
+    to only after the hand's movement and the servo's lag, so the pose ``lead_s`` later is the
+    intention at ``j`` (module notes, "Outputs").
+    """
+    n_lead = int(round(lead_s * rate_hz))
+
+    def ahead(x):
+        d = x - x[:1]
+        if n_lead == 0:
+            return d
+        return np.vstack([d[n_lead:], np.repeat(d[-1:], min(n_lead, len(d)), axis=0)])[: len(d)]
+
+    return _per_demo(q, lengths, ahead)
+
+
+def load_training_data(folder, *, rate_hz, output_cutoff_hz=DEFAULT_OUTPUT_CUTOFF_HZ, output_kind="velocity",
+                       pose_lead_s=DEFAULT_POSE_LEAD_S, rate_window_s=None, **load):
+    """:func:`load_dataset` turned into what the models fit: inputs the candidates of
+    :func:`candidate_inputs`; outputs :func:`intended_motion` (``output_kind="velocity"``, low-passed
+    at ``output_cutoff_hz``, None = raw) or :func:`pose_lead` (``"pose"``; named ``<joint>/pose_lead``).
+    :func:`training_settings` gives these keywords back from a model header."""
     data = load_dataset(folder, rate_hz=rate_hz, **load)
+    inputs, names = candidate_inputs(data.inputs, data.lengths, data.rate_hz, rate_window_s)
+    data = dataclasses.replace(data, inputs=inputs, input_names=names)
+    if output_kind == "pose":
+        return dataclasses.replace(data, outputs=pose_lead(data.q, data.lengths, data.rate_hz, pose_lead_s),
+                                   output_names=tuple(f"{j}/pose_lead" for j in data.joint_names))
     if output_cutoff_hz is None:
         return data
     return dataclasses.replace(data, outputs=intended_motion(data.outputs, data.lengths, data.rate_hz,
                                                              output_cutoff_hz))
+
+
+def training_settings(header) -> dict:
+    """The :func:`load_training_data` keywords a model (its header extra, or the learn report) was
+    fitted with; a header from before pose outputs and rates reads as velocity outputs, wrench only."""
+    kind = header.get("output_kind", "velocity")
+    return {"rate_hz": header["learning_rate_hz"], "decimation": header.get("decimation", "mean"),
+            "output_kind": kind, "pose_lead_s": header.get("output_lead_s", DEFAULT_POSE_LEAD_S),
+            "rate_window_s": (header.get("features") or {}).get("rate_window_s"),
+            "output_cutoff_hz": (header.get("output_filter") or {}).get("cutoff_hz")}
 
 
 def select_inputs(dataset, *, selection, k, phi):
@@ -250,6 +346,7 @@ def _sha256(path) -> str:
 def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_range=DEFAULT_STATES,
           selection="mifs_u", k=3, phi=0.4, seed=0, split="train", inputs=topics.FT_COMPENSATED,
           outputs=topics.JOINT_COMMAND, decimation="mean", output_cutoff_hz=DEFAULT_OUTPUT_CUTOFF_HZ,
+          output_kind=DEFAULT_OUTPUT_KIND, pose_lead_s=DEFAULT_POSE_LEAD_S, rate_window_s=DEFAULT_RATE_WINDOW_S,
           sensitivity=True, progress=print):
     """Learn an HMM from a dataset folder and save it (see the module notes).
 
@@ -277,8 +374,13 @@ def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_ra
     decimation : {"mean", "sample"}
         See :mod:`lfd_nodes.bag.dataset`.
     output_cutoff_hz : float or None
-        Cut-off of the zero-phase low-pass on the outputs (:func:`intended_motion`);
+        Velocity outputs: cut-off of the zero-phase low-pass (:func:`intended_motion`);
         None learns the raw commands.
+    output_kind : {"pose", "velocity"}
+        The intended pose ``pose_lead_s`` ahead (:func:`pose_lead`) or the commanded velocities.
+    pose_lead_s : float
+    rate_window_s : float or None
+        Window of the wrench rates offered to the selection (:func:`candidate_inputs`); None: wrench only.
     sensitivity : bool
         Also report the BIC pick at 0.5× and 2× the learning rate.
     progress : callable(str)
@@ -299,12 +401,15 @@ def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_ra
         Bad settings or a fit that fails.
     """
     n_states_range = parse_states(n_states_range)
-    check_settings(rate_hz, selection, k, phi, output_cutoff_hz)
+    check_settings(rate_hz, selection, k, phi, output_cutoff_hz, output_kind, pose_lead_s, rate_window_s)
+    if output_kind == "pose":
+        output_cutoff_hz = None   # the arm's measured pose carries no hand tremor worth filtering
     folder = Path(dataset_folder)
     out_path = Path(out_path)
     t_start = time.monotonic()
     load = dict(split=split, inputs=inputs, outputs=outputs, decimation=decimation, rig=rig,
-                output_cutoff_hz=output_cutoff_hz)
+                output_cutoff_hz=output_cutoff_hz, output_kind=output_kind, pose_lead_s=pose_lead_s,
+                rate_window_s=rate_window_s)
     data = load_training_data(folder, rate_hz=rate_hz, **load)
     progress(f"{data.n_demos} demonstration(s), {data.n_samples} samples at {data.rate_hz:g} Hz from {folder}")
     if np.ptp(data.outputs, axis=0).max() == 0:
@@ -342,13 +447,16 @@ def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_ra
               "selection": selection, "k": k if selection == "mifs_u" else None,
               "phi": phi if selection == "threshold" else None, "seed": seed, "split": split,
               "inputs": inputs, "outputs": outputs, "decimation": decimation, "hmm": HMM_SETTINGS,
-              "output_cutoff_hz": output_cutoff_hz}
+              "output_cutoff_hz": output_cutoff_hz, "output_kind": output_kind,
+              "pose_lead_s": pose_lead_s if output_kind == "pose" else None, "rate_window_s": rate_window_s}
     columns = [names[i] for i in selected] + list(data.output_names)
     extra = {
         "model_format": MODEL_FORMAT, "model_format_version": MODEL_FORMAT_VERSION,
         "rig": rig,
         "learning_rate_hz": data.rate_hz,
         "decimation": decimation,
+        "output_kind": output_kind,
+        "output_lead_s": float(pose_lead_s) if output_kind == "pose" else None,
         "output_filter": (None if output_cutoff_hz is None else
                           {"kind": "butterworth_zero_phase", "order": OUTPUT_FILTER_ORDER,
                            "cutoff_hz": float(output_cutoff_hz)}),
@@ -362,7 +470,9 @@ def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_ra
             "input_columns": list(range(len(selected))),
             "output_columns": list(range(len(selected), len(columns))),
             "topics": data.topics,
+            **({"rate_window_s": float(rate_window_s)} if rate_window_s is not None else {}),
         },
+        **({"servo": {"gain_per_s": DEFAULT_SERVO_GAIN_PER_S}} if output_kind == "pose" else {}),
         "scaling": {"columns": columns, "mean": mean.tolist(), "scale": scale.tolist()},
         "n_states": n_states,
         "bic": bic_rows,
@@ -430,13 +540,21 @@ def main(argv=None) -> int:
     ap.add_argument("--output-cutoff", type=float, default=DEFAULT_OUTPUT_CUTOFF_HZ,
                     help=f"Hz, zero-phase low-pass on the demonstrated joint velocities (default "
                          f"{DEFAULT_OUTPUT_CUTOFF_HZ:g}; 0 = learn the raw commands)")
+    ap.add_argument("--output-kind", choices=OUTPUT_KINDS, default=DEFAULT_OUTPUT_KIND,
+                    help=f"pose: the intended pose --pose-lead s ahead; velocity: the commanded joint velocities "
+                         f"(default {DEFAULT_OUTPUT_KIND})")
+    ap.add_argument("--pose-lead", type=float, default=DEFAULT_POSE_LEAD_S, help=f"s (default {DEFAULT_POSE_LEAD_S:g})")
+    ap.add_argument("--rate-window", type=float, default=DEFAULT_RATE_WINDOW_S or 0.0,
+                    help=f"s, window of the wrench rates offered to the MI selection as candidates (default 0 = "
+                         f"the wrench only; tried: {RATE_WINDOW_S:g})")
     ap.add_argument("--no-sensitivity", action="store_true", help="skip the 0.5x / 2x learning-rate check")
     a = ap.parse_args(argv)
     out = a.out or default_model_path(a.rig, a.dataset)
     try:
         _, report = learn(a.dataset, out, rig=a.rig, rate_hz=a.rate, n_states_range=a.states, selection=a.selection,
                           k=a.k, phi=a.phi, seed=a.seed, split=a.split, inputs=a.inputs, outputs=a.outputs,
-                          output_cutoff_hz=a.output_cutoff or None, sensitivity=not a.no_sensitivity, progress=lambda line: print(line, flush=True))
+                          output_cutoff_hz=a.output_cutoff or None, output_kind=a.output_kind,
+                          pose_lead_s=a.pose_lead, rate_window_s=a.rate_window or None, sensitivity=not a.no_sensitivity, progress=lambda line: print(line, flush=True))
     except (DatasetError, LearningError) as exc:
         print(f"learn: {exc}", file=sys.stderr)
         return 1

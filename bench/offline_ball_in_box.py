@@ -1,0 +1,92 @@
+"""Learn a ball-in-box model with the real learner and run it in the in-process loop (no ROS).
+
+``.venv/bin/python bench/offline_ball_in_box.py data/ball_in_box/seed0b [--model FILE] [--random 20] [--cap 20]
+[--jobs 2] [--output-kind pose|velocity] [--rate-window 0.2|0] [--k 4] [--states 2:10] [--pose-lead 0.4]``
+
+The learner is :func:`lfd_nodes.jobs.learn.learn` (or ``--model`` reuses a file), the policy
+:meth:`lfd_nodes.control.gmra_policy.GMRaPolicy.from_file` with the controller node's defaults, the loop
+:func:`lfd_nodes.eval.offline.run_offline` (rig -> FTFilterCore -> policy -> rig, 2-tick command delay as
+the lockstep graph). Starts and seeds are the evaluation's
+(:func:`lfd_nodes.eval.trials.evaluation_starts` with 1 trial per trained position, trial ``i`` seeded
+``TRIAL_SEED + i``), so a row here predicts the graph trial of the same index
+(docs/ball_in_box_learning.md §5). Prints one ``figure | target | value | pass/fail`` row per group.
+"""
+import argparse
+import sys
+import tempfile
+import time
+from multiprocessing import Pool
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import row  # noqa: E402
+
+from lfd_nodes.control.gmra_policy import GMRaPolicy  # noqa: E402
+from lfd_nodes.eval.offline import run_offline  # noqa: E402
+from lfd_nodes.eval.trials import evaluation_starts  # noqa: E402
+from lfd_nodes.jobs.evaluate_ball_in_box import TRIAL_SEED  # noqa: E402
+from lfd_nodes.jobs.learn import learn  # noqa: E402
+from lfd_nodes.launch import ROOT  # noqa: E402
+from lfd_nodes.sim.arm import ArmParams  # noqa: E402
+
+CALIBRATION = ROOT / "data" / "calibration" / "ball_in_box.json"
+
+
+def _trial(args):
+    model, i, ic, cap, min_transition = args
+    policy = GMRaPolicy.from_file(model, velocity_limits=ArmParams().velocity_limits, min_transition=min_transition)
+    r = run_offline(policy, CALIBRATION, ic, seed=TRIAL_SEED + i, cap_s=cap)
+    return i, bool(r.success), float(r.time_s)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("dataset", type=Path)
+    ap.add_argument("--model", type=Path, help="reuse this model file instead of learning one")
+    ap.add_argument("--random", type=int, default=20)
+    ap.add_argument("--cap", type=float, default=20.0)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--min-transition", type=float, default=1e-4)
+    ap.add_argument("--output-kind", default=None)
+    ap.add_argument("--rate-window", type=float, default=None, help="s; 0 = no rate candidates")
+    ap.add_argument("--k", type=int, default=None)
+    ap.add_argument("--states", default="2:10")
+    ap.add_argument("--pose-lead", type=float, default=None)
+    a = ap.parse_args(argv)
+    t0 = time.monotonic()
+    model = a.model
+    if model is None:
+        kw = {}
+        if a.output_kind is not None:
+            kw["output_kind"] = a.output_kind
+        if a.rate_window is not None:
+            kw["rate_window_s"] = a.rate_window or None
+        if a.k is not None:
+            kw["k"] = a.k
+        if a.pose_lead is not None:
+            kw["pose_lead_s"] = a.pose_lead
+        model = Path(tempfile.mkdtemp(prefix="bib_offline_")) / "hmm_bic.npz"
+        _, report = learn(a.dataset, model, rig="ball_in_box", n_states_range=a.states, sensitivity=False,
+                          progress=lambda line: None, **kw)
+        print(f"learned: {report['output_kind']} outputs, inputs {report['features']['selected']}, "
+              f"{report['n_states']} states (BIC), model {model}", flush=True)
+    ics, labels = evaluation_starts(trials_per_position=1, n_random=a.random)
+    with Pool(a.jobs) as pool:
+        res = sorted(pool.map(_trial, [(model, i, ic, a.cap, a.min_transition) for i, ic in enumerate(ics)]))
+    print(" ".join(f"{labels[i]}:{'ok' if s else 'X'}{t:.1f}" for i, s, t in res))
+    trained = [r for r in res if r[0] < 10]
+    rnd = [r for r in res if r[0] >= 10]
+    n_tr, n_rd = sum(r[1] for r in trained), sum(r[1] for r in rnd)
+    times = [r[2] for r in trained if r[1]]
+    row("offline HMM+GMRa trained positions", "10/10", f"{n_tr}/10", n_tr == 10)
+    row("offline HMM+GMRa random starts", ">= 90 %", f"{n_rd}/{len(rnd)}", n_rd >= 0.9 * len(rnd))
+    row("offline median time of trained successes", "n/a",
+        f"{np.median(times):.2f} s" if times else "none", None)
+    print(f"wall {time.monotonic() - t0:.0f} s", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
