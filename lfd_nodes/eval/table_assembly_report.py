@@ -272,6 +272,15 @@ def targets(summary) -> list:
     return [{"target": a, "measured": b, "met": c} for a, b, c in rows]
 
 
+def _replay_ok(m) -> str:
+    """Does the replay reproduce the recorded commands? When it does not (a lockstep wait timed
+    out, or under heavy load a mocap frame reached the controller a tick after the tick it is
+    stamped for: its model steps then start one tick later), the trial's traces are what the
+    policy does with every input on time, not exactly what the controller did."""
+    d = m.get("command_mismatch_n")
+    return "n/a" if d is None else ("yes" if d < 1e-6 else f"**no** ({d:.2g} N)")
+
+
 def write_report(summary, path) -> Path:
     path = Path(path)
     L = ["# table_assembly: people, learning, reproduction (thesis §1.4.3, §3.4.3, §5)", "",
@@ -312,13 +321,14 @@ def write_report(summary, path) -> Path:
               f"its thread, §1.4.3) {tuple(t.get('stiff_before_capture', ()))}; "
               f"model level {t['levels']['level']:.1f} N/m; replay vs recorded "
               f"command, max |diff| {_fmt(t['max_command_mismatch_n'], 6)} N", "",
-              "| bag | scenario | leg | captured | home | trace compliant | trace before capture | trace stiff | ratio | trace pushed (mean) | compliant pushed |",
-              "|---|---|---|---|---|---|---|---|---|---|---|"]
+              "| bag | scenario | leg | captured | home | trace compliant | trace before capture | trace stiff | ratio | trace pushed (mean) | compliant pushed | replay = commands |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for m in r["trials"]:
             L.append(f"| {m['bag']} | {m['scenario']} | {m['leg']} | {m['captured']} | {m['screwed_home']} | "
                      f"{_fmt(m['trace_compliant_phase'], 1)} | {_fmt(m.get('trace_before_capture'), 1)} | "
                      f"{_fmt(m['trace_stiff_phase'], 1)} | "
-                     f"{_fmt(m['ratio'])} | {_fmt(m.get('trace_push_mean'), 1)} | {m['compliant_while_pushed']} |")
+                     f"{_fmt(m['ratio'])} | {_fmt(m.get('trace_push_mean'), 1)} | {m['compliant_while_pushed']} | "
+                     f"{_replay_ok(m)} |")
         L.append("")
     for key, cap in (("reproduction", "influences and stiffness in reproduction (Fig. 5.5)"),
                      ("axes", "stiffness per axis (Fig. 5.6)"), ("unseen", "unseen situations (Fig. 5.7)")):

@@ -14,7 +14,11 @@ wires it:
   sim publishes it right after the tick's joint states, ahead of the
   filter's output: in lockstep the frame of a tick is in before the tick is
   answered (CHOICE: the mocap ticks follow a seeded phase the controller
-  cannot predict, so it is not an exact-stamp slot);
+  cannot predict, so it is not an exact-stamp slot). KNOWN LIMIT: DDS does
+  not order samples across writers, and at load average ~12 on 2 cores two
+  of 18 table trials got a frame one tick after the tick it is stamped for;
+  the model steps then start a tick later and the trial is not exactly
+  replayable (the evaluation reports it per trial: "replay = commands");
 - output: ``robot/wrench_command`` (WrenchStamped, frame
   ``ft_sensor_base_aligned``, F_d of Eq. (5.4), torques zero), one per
   tick, stamped with the tick.
