@@ -77,7 +77,7 @@ def test_policy_computes_the_learners_features_and_servoes_to_the_learned_pose(t
     targets = np.array([gmra.step(z) for z in (x - spec.scale_mean[:i]) / spec.scale_std[:i]])
     targets = targets * spec.scale_std[i:] + spec.scale_mean[i:]
 
-    own, seen = np.zeros(6), []
+    own, cmd, seen = np.zeros(6), np.zeros(6), []
     for k, w in enumerate(wrench):
         if k:
             own = own + cmd * 1e-3
