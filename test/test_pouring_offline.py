@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from lfd_nodes.eval.pouring_offline import run_offline_pouring
-from lfd_nodes.nodes.ft_filter import default_calibration_path
 from lfd_nodes.sim.kinematics import ARM_JOINTS
 
 J6 = ARM_JOINTS.index("joint_6")
@@ -42,8 +41,7 @@ class Scripted:
 def calibration():
     from lfd_nodes.jobs.ball_in_box import ensure_calibration
 
-    ensure_calibration("pouring")
-    return default_calibration_path("pouring")
+    return ensure_calibration("pouring")
 
 
 def test_a_policy_that_never_moves_pours_nothing(calibration):

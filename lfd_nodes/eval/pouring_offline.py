@@ -140,3 +140,34 @@ def run_offline_pouring(policy, calibration_path, fill_ml: float, *, seed: int, 
                        max_tilt_deg=round(float(np.max(np.abs(q6 - q6[0]))), 2),
                        end_tilt_deg=round(float(abs(q6[-1] - q6[0])), 2), returned_s=returned,
                        t=np.asarray(ts), q6=q6, glass_ml=np.asarray(glass), h=H)
+
+
+def main(argv=None) -> int:
+    """``python -m lfd_nodes.eval.pouring_offline RESULTS [--models hmm,phmm]``: every trial of
+    ``RESULTS/plan_*.json`` (written by :mod:`lfd_nodes.jobs.evaluate_pouring`) with
+    ``RESULTS/models/<model>.npz``, in one process, to the plan's cap; prints ml per trial."""
+    import argparse
+    import json
+    from pathlib import Path
+
+    from lfd_nodes.jobs.ball_in_box import ensure_calibration
+
+    ap = argparse.ArgumentParser(description=main.__doc__.split("\n")[0])
+    ap.add_argument("results", type=Path)
+    ap.add_argument("--models", default="phmm,hmm")
+    a = ap.parse_args(argv)
+    calibration = ensure_calibration("pouring")      # data/calibration/pouring.json, as the ft_filter node
+    for m in a.models.split(","):
+        policy = controller_policy(a.results / "models" / f"{m}.npz")
+        for plan_path in sorted(a.results.glob("plan_*.json")):
+            plan = json.loads(plan_path.read_text())
+            for i, (ic, label) in enumerate(zip(plan["initial_conditions"], plan["labels"])):
+                r = run_offline_pouring(policy, calibration, ic["fill_ml"], seed=plan["seed"] + i,
+                                        cap_s=plan["cap_s"], bottle=plan["bottle"])
+                print(f"{m} {plan['bottle']} {label} {ic['fill_ml']:.1f} ml -> {r.poured_ml} ml "
+                      f"(max tilt {r.max_tilt_deg} deg, end {r.end_tilt_deg} deg)", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
