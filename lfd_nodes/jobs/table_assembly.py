@@ -12,7 +12,7 @@ the learning.
    demonstrations (16: four per leg, §5.3.1), leg ``i % 4``, operator
    profiles cycled, every one ``train``. The arm is in gravity-compensation
    mode (no ``controller``: nothing publishes ``robot/wrench_command``).
-3. Learning (:mod:`lfd_nodes.jobs.learn_table`): MI selection, PGMM (5
+3. Learning (:mod:`lfd_nodes.jobs.learn_table`): MI selection, PGMM (6
    components, robot + leg frames), WLS + nearest-SPSD stiffness and the
    inverse-covariance estimate; the full model and the force-only and
    leg-only ablations.
