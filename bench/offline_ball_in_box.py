@@ -1,7 +1,8 @@
 """Learn a ball-in-box model with the real learner and run it in the in-process loop (no ROS).
 
 ``.venv/bin/python bench/offline_ball_in_box.py data/ball_in_box/seed0b [--model FILE] [--random 20] [--cap 20]
-[--jobs 2] [--output-kind pose|velocity] [--rate-window 0.2|0] [--k 4] [--states 2:10] [--pose-lead 0.4]``
+[--jobs 2] [--output-kind pose|velocity] [--rate-window 0.2|0] [--k 4] [--states 2:10] [--pose-lead 0.4]
+[--output-joints joint_5,joint_6]``
 
 The learner is :func:`lfd_nodes.jobs.learn.learn` (or ``--model`` reuses a file), the policy
 :meth:`lfd_nodes.control.gmra_policy.GMRaPolicy.from_file` with the controller node's defaults, the loop
@@ -54,6 +55,7 @@ def main(argv=None) -> int:
     ap.add_argument("--k", type=int, default=None)
     ap.add_argument("--states", default="2:10")
     ap.add_argument("--pose-lead", type=float, default=None)
+    ap.add_argument("--output-joints", default="", help="comma-separated, e.g. joint_5,joint_6")
     a = ap.parse_args(argv)
     t0 = time.monotonic()
     model = a.model
@@ -65,6 +67,8 @@ def main(argv=None) -> int:
             kw["rate_window_s"] = a.rate_window or None
         if a.k is not None:
             kw["k"] = a.k
+        if a.output_joints:
+            kw["output_joints"] = a.output_joints.split(",")
         if a.pose_lead is not None:
             kw["pose_lead_s"] = a.pose_lead
         model = Path(tempfile.mkdtemp(prefix="bib_offline_")) / "hmm_bic.npz"

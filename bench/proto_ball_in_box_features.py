@@ -120,6 +120,7 @@ if __name__ == '__main__':
     ics, labels = evaluation_starts(trials_per_position=1, n_random=a.random)
     todo = [(pol, i, ic, a.cap) for i, ic in enumerate(ics)]
     if a.only == 'trained': todo = todo[:10]
+    if a.only == 'random': todo = todo[10:]
     with Pool(a.j) as pool:
         res = sorted(pool.map(one, todo))
     tr = [r for r in res if r[0] < 10]; rd = [r for r in res if r[0] >= 10]

@@ -129,3 +129,21 @@ def test_header_round_trip_and_bad_layouts_are_refused():
     old = PolicySpec(learning_rate_hz=50.0, selected_inputs=("Ty",), outputs=("joint_5",), scale_mean=[0.0] * 2,
                      scale_std=[1.0] * 2)
     assert "servo" not in old.to_header() and "rate_window_s" not in old.to_header()["features"]
+
+
+def test_output_joints_keep_those_columns_and_the_policy_commands_the_others_zero(tmp_path):
+    from lfd_nodes.jobs.learn import LearnError
+
+    data = _phases(tmp_path)
+    d = load_training_data(data, rate_hz=50, output_kind="pose", rate_window_s=None, output_joints=["joint_6"])
+    assert d.output_names == ("joint_6/pose_lead",) and d.outputs.shape[1] == 1
+    with pytest.raises(LearnError, match="joint_9"):
+        load_training_data(data, rate_hz=50, output_joints=["joint_9"])
+    path = tmp_path / "j6.npz"
+    _, report = learn(data, path, rig="ball_in_box", n_states_range=(2, 2), k=2, sensitivity=False,
+                      output_kind="pose", output_joints=["joint_6"], progress=lambda line: None)
+    assert training_settings(report)["output_joints"] == ["joint_6"]
+    policy = GMRaPolicy.from_file(path, velocity_limits=WIDE)
+    assert policy.spec.outputs == ("joint_6",)
+    outs = np.array([policy.update(1_000_000_000 + k * DT, np.full(6, 0.1)) for k in range(100)])
+    assert not outs[:, :5].any() and outs[20:, 5].any()

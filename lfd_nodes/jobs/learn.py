@@ -254,21 +254,29 @@ def pose_lead(q, lengths, rate_hz, lead_s):
 
 
 def load_training_data(folder, *, rate_hz, output_cutoff_hz=DEFAULT_OUTPUT_CUTOFF_HZ, output_kind="velocity",
-                       pose_lead_s=DEFAULT_POSE_LEAD_S, rate_window_s=None, **load):
+                       pose_lead_s=DEFAULT_POSE_LEAD_S, rate_window_s=None, output_joints=None, **load):
     """:func:`load_dataset` turned into what the models fit: inputs the candidates of
     :func:`candidate_inputs`; outputs :func:`intended_motion` (``output_kind="velocity"``, low-passed
     at ``output_cutoff_hz``, None = raw) or :func:`pose_lead` (``"pose"``; named ``<joint>/pose_lead``).
+    ``output_joints`` (names) keeps only those joints' output columns (None: every joint).
     :func:`training_settings` gives these keywords back from a model header."""
     data = load_dataset(folder, rate_hz=rate_hz, **load)
     inputs, names = candidate_inputs(data.inputs, data.lengths, data.rate_hz, rate_window_s)
     data = dataclasses.replace(data, inputs=inputs, input_names=names)
     if output_kind == "pose":
-        return dataclasses.replace(data, outputs=pose_lead(data.q, data.lengths, data.rate_hz, pose_lead_s),
+        data = dataclasses.replace(data, outputs=pose_lead(data.q, data.lengths, data.rate_hz, pose_lead_s),
                                    output_names=tuple(f"{j}/pose_lead" for j in data.joint_names))
-    if output_cutoff_hz is None:
+    elif output_cutoff_hz is not None:
+        data = dataclasses.replace(data, outputs=intended_motion(data.outputs, data.lengths, data.rate_hz,
+                                                                 output_cutoff_hz))
+    if output_joints is None:
         return data
-    return dataclasses.replace(data, outputs=intended_motion(data.outputs, data.lengths, data.rate_hz,
-                                                             output_cutoff_hz))
+    unknown = [j for j in output_joints if j not in data.joint_names]
+    if unknown or not output_joints:
+        raise LearnError(f"output_joints {list(output_joints)!r} must name joints of the bags {list(data.joint_names)}")
+    cols = [data.joint_names.index(j) for j in output_joints]
+    return dataclasses.replace(data, outputs=data.outputs[:, cols],
+                               output_names=tuple(data.output_names[c] for c in cols))
 
 
 def training_settings(header) -> dict:
@@ -278,6 +286,7 @@ def training_settings(header) -> dict:
     return {"rate_hz": header["learning_rate_hz"], "decimation": header.get("decimation", "mean"),
             "output_kind": kind, "pose_lead_s": header.get("output_lead_s", DEFAULT_POSE_LEAD_S),
             "rate_window_s": (header.get("features") or {}).get("rate_window_s"),
+            "output_joints": (header.get("provenance") or {}).get("config", {}).get("output_joints"),
             "output_cutoff_hz": (header.get("output_filter") or {}).get("cutoff_hz")}
 
 
@@ -347,7 +356,7 @@ def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_ra
           selection="mifs_u", k=3, phi=0.4, seed=0, split="train", inputs=topics.FT_COMPENSATED,
           outputs=topics.JOINT_COMMAND, decimation="mean", output_cutoff_hz=DEFAULT_OUTPUT_CUTOFF_HZ,
           output_kind=DEFAULT_OUTPUT_KIND, pose_lead_s=DEFAULT_POSE_LEAD_S, rate_window_s=DEFAULT_RATE_WINDOW_S,
-          sensitivity=True, progress=print):
+          output_joints=None, sensitivity=True, progress=print):
     """Learn an HMM from a dataset folder and save it (see the module notes).
 
     Parameters
@@ -381,6 +390,8 @@ def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_ra
     pose_lead_s : float
     rate_window_s : float or None
         Window of the wrench rates offered to the selection (:func:`candidate_inputs`); None: wrench only.
+    output_joints : sequence of str or None
+        Model only these joints' outputs (the controller commands the others 0); None: every joint.
     sensitivity : bool
         Also report the BIC pick at 0.5× and 2× the learning rate.
     progress : callable(str)
@@ -409,7 +420,7 @@ def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_ra
     t_start = time.monotonic()
     load = dict(split=split, inputs=inputs, outputs=outputs, decimation=decimation, rig=rig,
                 output_cutoff_hz=output_cutoff_hz, output_kind=output_kind, pose_lead_s=pose_lead_s,
-                rate_window_s=rate_window_s)
+                rate_window_s=rate_window_s, output_joints=None if output_joints is None else list(output_joints))
     data = load_training_data(folder, rate_hz=rate_hz, **load)
     progress(f"{data.n_demos} demonstration(s), {data.n_samples} samples at {data.rate_hz:g} Hz from {folder}")
     if np.ptp(data.outputs, axis=0).max() == 0:
@@ -448,7 +459,8 @@ def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_ra
               "phi": phi if selection == "threshold" else None, "seed": seed, "split": split,
               "inputs": inputs, "outputs": outputs, "decimation": decimation, "hmm": HMM_SETTINGS,
               "output_cutoff_hz": output_cutoff_hz, "output_kind": output_kind,
-              "pose_lead_s": pose_lead_s if output_kind == "pose" else None, "rate_window_s": rate_window_s}
+              "pose_lead_s": pose_lead_s if output_kind == "pose" else None, "rate_window_s": rate_window_s,
+              "output_joints": load["output_joints"]}
     columns = [names[i] for i in selected] + list(data.output_names)
     extra = {
         "model_format": MODEL_FORMAT, "model_format_version": MODEL_FORMAT_VERSION,
@@ -547,6 +559,7 @@ def main(argv=None) -> int:
     ap.add_argument("--rate-window", type=float, default=DEFAULT_RATE_WINDOW_S or 0.0,
                     help=f"s, window of the wrench rates offered to the MI selection as candidates (default 0 = "
                          f"the wrench only; tried: {RATE_WINDOW_S:g})")
+    ap.add_argument("--output-joints", default="", help="comma-separated joints to model (default: every joint)")
     ap.add_argument("--no-sensitivity", action="store_true", help="skip the 0.5x / 2x learning-rate check")
     a = ap.parse_args(argv)
     out = a.out or default_model_path(a.rig, a.dataset)
@@ -554,7 +567,8 @@ def main(argv=None) -> int:
         _, report = learn(a.dataset, out, rig=a.rig, rate_hz=a.rate, n_states_range=a.states, selection=a.selection,
                           k=a.k, phi=a.phi, seed=a.seed, split=a.split, inputs=a.inputs, outputs=a.outputs,
                           output_cutoff_hz=a.output_cutoff or None, output_kind=a.output_kind,
-                          pose_lead_s=a.pose_lead, rate_window_s=a.rate_window or None, sensitivity=not a.no_sensitivity, progress=lambda line: print(line, flush=True))
+                          pose_lead_s=a.pose_lead, rate_window_s=a.rate_window or None,
+                          output_joints=[j for j in a.output_joints.split(",") if j] or None, sensitivity=not a.no_sensitivity, progress=lambda line: print(line, flush=True))
     except (DatasetError, LearningError) as exc:
         print(f"learn: {exc}", file=sys.stderr)
         return 1
