@@ -28,7 +28,11 @@ by the initial component"): for each trial the Mahalanobis distance of its
 first learning-rate input (selected wrench + q, standardised) to the input
 marginal of the HMM state that explains the training drinks' starts
 (the state most probable at the first sample of the training drinks);
-inside means d² below the χ² 95 % quantile of the input dimension.
+inside means d² below the χ² 95 % quantile of the input dimension. The
+report lists every HMM trial nearest start first (d², d, inside or not,
+ml, error) and plots ml against d² (``first_state.png``);
+``--report-only [--results DIR]`` re-renders ``report.md`` and that figure
+from ``summary.json`` alone (no trial is run).
 
 The thesis's bigger bottle is a rig parameter (``rig_params {"bottle":
 "1.5l"}``); the filter keeps the tool calibrated with the EMPTY 1 l bottle
@@ -289,6 +293,12 @@ def run_evaluation(dataset, results, *, parallel=2, command="", progress=print) 
                      "total": round(time.monotonic() - t0, 1)},
         "notes": notes, "figures": {k: Path(v).name for k, v in fig.items()},
     }
+    summary["learning"]["first_state_dim"] = k_in
+    try:
+        if first_state_figure(summary, results / "first_state.png") is not None:
+            summary["figures"]["first_state"] = "first_state.png"
+    except Exception as e:  # a picture, not a result
+        notes.append(f"first-state figure missing: {type(e).__name__}: {e}")
     (results / "summary.json").write_text(json.dumps(summary, indent=2, default=json_default))
     write_report(summary, results / "report.md")
     progress(f"report: {results / 'report.md'}")
@@ -478,14 +488,113 @@ def write_report(s, path) -> Path:
             a(f"![activation {m}](activation_{m}.png)\n")
     a("## HMM: where its first state covers the start\n")
     a(f"Start state of the training drinks: {lr['hmm_first_state'] + 1}; a trial's start counts as inside it when "
-      f"d² of its first input to that state's input marginal ≤ {lr['first_state_d2_limit']} (χ² 95 %). See the "
-      "table above and the statistics `start_in_hmm_first_state` / `start_outside_hmm_first_state`.\n")
+      f"d² of its first input (the selected wrench and q after the start hold, standardised) to that state's input "
+      f"marginal ≤ {lr['first_state_d2_limit']} (χ² 95 % of {lr.get('first_state_dim', 'the input')} dimensions). "
+      "Every HMM trial, nearest start first:\n")
+    L.extend(first_state_lines(s))
+    a("")
+    if "first_state" in s["figures"]:
+        a("![first state](first_state.png)\n")
     a("## Timing and notes\n")
     a(f"Learning {s['timing_s']['learn']} s, trials {s['timing_s']['trials']} s, total {s['timing_s']['total']} s.\n")
     for n in s["notes"]:
         a(f"- {n}")
     Path(path).write_text("\n".join(L) + "\n")
     return Path(path)
+
+
+def first_state_rows(s) -> list:
+    """Every HMM trial of a summary as ``{set, bottle, fill_ml, d2, d, inside, hmm_ml, error_ml, within_15}``,
+    nearest start (smallest d²) first; trials without a distance last."""
+    limit = s["learning"]["first_state_d2_limit"]
+    rows = []
+    for o in s["trials"].get("hmm", []):
+        d2, ml = o.get("hmm_first_state_d2"), o.get("poured_ml")
+        err = None if ml is None else round(ml - ev.DRINK_ML, 2)
+        rows.append({"set": o["set"], "bottle": o["bottle"], "fill_ml": o["fill_ml"], "d2": d2,
+                     "d": None if d2 is None else round(math.sqrt(max(d2, 0.0)), 2),
+                     "inside": None if d2 is None else d2 <= limit, "hmm_ml": ml, "error_ml": err,
+                     "within_15": None if err is None else abs(err) <= 15})
+    return sorted(rows, key=lambda r: (r["d2"] is None, r["d2"] if r["d2"] is not None else 0.0))
+
+
+def first_state_lines(s) -> list:
+    """The report's per-trial table of the HMM first-state test and one sentence of what it shows."""
+    rows = first_state_rows(s)
+    out = ["| start d² | d (σ) | in first state | set | bottle | fill ml | HMM ml | error ml | within ±15 |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        yn = {True: "yes", False: "no", None: "-"}
+        out.append(f"| {r['d2'] if r['d2'] is not None else '-'} | {r['d'] if r['d'] is not None else '-'} | "
+                   f"{yn[r['inside']]} | {r['set']} | {r['bottle']} | {r['fill_ml']:.0f} | "
+                   f"{r['hmm_ml'] if r['hmm_ml'] is not None else '-'} | "
+                   f"{r['error_ml'] if r['error_ml'] is not None else '-'} | {yn[r['within_15']]} |")
+    inside = [r for r in rows if r["inside"] and r["error_ml"] is not None]
+    outside = [r for r in rows if r["inside"] is False and r["error_ml"] is not None]
+
+    def rms(rs):
+        return round(math.sqrt(sum(r["error_ml"] ** 2 for r in rs) / len(rs)), 2) if rs else None
+
+    out.append("")
+    out.append(f"Inside the first state: {sum(r['within_15'] for r in inside)}/{len(inside)} within ±15 ml "
+               f"(RMS error {rms(inside)} ml); outside it: {sum(r['within_15'] for r in outside)}/{len(outside)} "
+               f"(RMS error {rms(outside)} ml). "
+               + ("The HMM degrades outside its first state but does not work inside it either: the claim "
+                  "'works where the start lies inside its first state' is not shown by these trials."
+                  if inside and outside and sum(r["within_15"] for r in inside) < len(inside)
+                  and rms(outside) > rms(inside) else
+                  "The HMM works inside its first state and degrades outside it."
+                  if inside and all(r["within_15"] for r in inside) and (not outside or rms(outside) > rms(inside))
+                  else "The first-state claim is not shown by these trials."))
+    return out
+
+
+def first_state_figure(s, path) -> Path | None:
+    """HMM ml per trial against its start's d² to the first state (log x), the χ² limit and 100 ± 15 ml."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import matplotlib.ticker
+
+    rows = [r for r in first_state_rows(s) if r["d2"] is not None and r["hmm_ml"] is not None]
+    if not rows:
+        return None
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    ax.axhspan(ev.DRINK_ML - 15, ev.DRINK_ML + 15, color="0.9", label="100 ± 15 ml")
+    ax.axvline(s["learning"]["first_state_d2_limit"], color="k", ls="--", lw=1, label="χ² 95 % limit")
+    for bottle, mk in (("1l", "o"), ("1.5l", "s")):
+        rs = [r for r in rows if r["bottle"] == bottle]
+        if rs:
+            ax.scatter([max(r["d2"], 1e-2) for r in rs], [r["hmm_ml"] for r in rs], marker=mk, color="C3",
+                       label=f"HMM, {bottle} bottle")
+            for r in rs:
+                ax.annotate(f"{r['fill_ml']:.0f}", (max(r["d2"], 1e-2), r["hmm_ml"]), fontsize=7,
+                            xytext=(3, 3), textcoords="offset points")
+    ax.set_xscale("log")
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+    ax.xaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+    ax.set_xlabel("start d² to the HMM's first state")
+    ax.set_ylabel("poured ml")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def rerender_report(results) -> Path:
+    """Write ``report.md`` (and ``first_state.png``) again from ``results/summary.json`` and nothing else:
+    the same trials, no new run (``--report-only``)."""
+    results = Path(results)
+    s = json.loads((results / "summary.json").read_text())
+    if first_state_figure(s, results / "first_state.png") is not None:
+        s["figures"]["first_state"] = "first_state.png"
+    if "first_state_dim" not in s["learning"] and (results / "models" / "hmm.npz").exists():
+        from lfd_nodes.learning.model_io import read_header
+        f = read_header(results / "models" / "hmm.npz")["extra"]["features"]
+        s["learning"]["first_state_dim"] = len(f["selected"]) + len(f["joints"])
+    (results / "summary.json").write_text(json.dumps(s, indent=2, default=json_default))
+    return write_report(s, results / "report.md")
 
 
 PHYSICS = (
@@ -503,6 +612,13 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if "--trials" in argv:
         return trials_main(argv)
+    if "--report-only" in argv:      # re-render report.md from RESULTS/summary.json (no trial is run)
+        argv.remove("--report-only")
+        ap = argparse.ArgumentParser(description="re-render report.md from summary.json")
+        ap.add_argument("--results", type=Path, default=Path("results/pouring"))
+        a, _ = ap.parse_known_args(argv)
+        print(rerender_report(a.results))
+        return 0
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("dataset", type=Path)
     ap.add_argument("--results", type=Path, default=Path("results/pouring"))
