@@ -249,7 +249,10 @@ def test_closed_loop_with_the_arm_moves_as_the_model_says(tmp_path):
         graph.start(NodeSpec("recorder", params={
             "output_dir": str(out),
             "topics": ["joint_states", "ft_sensor/raw", "robot/joint_command", "episode"]}))
-        graph.start(NodeSpec("controller", params={"model": str(model), "input_frame": "ft_sensor"},
+        # wait_for_subscribers 2: its commands reach the sim AND the recorder (under load the
+        # recorder once matched the controller late and the bag had no robot/joint_command)
+        graph.start(NodeSpec("controller", params={"model": str(model), "input_frame": "ft_sensor",
+                                                   "wait_for_subscribers": 2},
                              remaps={"ft_sensor/compensated": "ft_sensor/raw"}))
         graph.start(NodeSpec("sim", params={
             "pacing": "lockstep", "command_delay_ticks": d, "episodes": 1, "episode_duration_s": 0.5,

@@ -62,8 +62,8 @@ def _hmm_two_states():
 MODELS = {"gmm_line": _gmm_line, "hmm_two_states": _hmm_two_states}
 
 
-def _controller(model):
-    return NodeSpec("controller", params={"model": str(model), **PARAMS}, remaps=REMAPS)
+def _controller(model, **extra):
+    return NodeSpec("controller", params={"model": str(model), **PARAMS, **extra}, remaps=REMAPS)
 
 
 def _record_live(tmp_path, model):
@@ -72,7 +72,8 @@ def _record_live(tmp_path, model):
         graph.start(NodeSpec("recorder", params={
             "output_dir": str(out),
             "topics": ["joint_states", "ft_sensor/raw", "robot/joint_command", "episode"]}))
-        graph.start(_controller(model))
+        # live: the commands must reach the sim and the recorder (controller wait_for_subscribers)
+        graph.start(_controller(model, wait_for_subscribers=2))
         graph.start(NodeSpec("sim", params={
             "pacing": "lockstep", "command_delay_ticks": 2, "episodes": EPISODES, "episode_duration_s": EPISODE_S,
             "seed": 3, "wait_for_subscribers": 1, "wait_for_episode_subscribers": 2,
