@@ -152,3 +152,28 @@ def test_learning_job_on_the_closed_loop_execution(execution, tmp_path):
     assert header["topology"] == "left_to_right" and header["gmra"]["forward_inputs"] == "wrench"
     for m in (hmm, phmm):
         assert np.all(np.tril(m.transmat_, -1) < 1e-3) and m.startprob_[0] > 0.99
+
+
+def test_rest_state_slope_shows_a_shrinking_ridge():
+    """A PHMM whose rest state's load is θ itself (two collinear θ components, as Fz and Tx):
+    a large ridge flattens the map (slope < 1), the learner's PHMM_RIDGE keeps it within 2 %."""
+    from lfd_nodes.jobs.learn_pouring import PHMM_RIDGE, rest_state_slope
+
+    rng = np.random.default_rng(3)
+    tx = np.array([-0.69, -0.62, -0.55, -0.48])
+    thetas = np.c_[tx / 0.0703 + rng.normal(0, 0.002, 4), tx]       # [Fz, Tx], nearly collinear
+    seqs, lengths = [], []
+    for t in tx:       # rest at the start load, then the load rises by 0.07 (the drink)
+        rest = t + rng.normal(0, 0.003, 30)
+        end = t + 0.07 + rng.normal(0, 0.003, 30)
+        seqs.append(np.c_[np.r_[rest, end], np.r_[np.zeros(30), np.ones(30)] + rng.normal(0, 0.05, 60)])
+        lengths.append(60)
+    X = np.vstack(seqs)
+    mean, scale = X.mean(0), X.std(0)
+    z = (X - mean) / scale
+    slopes = {}
+    for ridge in (0.5, PHMM_RIDGE):
+        phmm = ParametricHMM(n_states=2, ridge=ridge, random_state=0).fit(z, thetas, np.array(lengths))
+        slopes[ridge] = rest_state_slope(phmm, thetas, [None, 0], mean, scale)["Tx"]
+    assert slopes[0.5] < 0.9, slopes
+    assert abs(slopes[PHMM_RIDGE] - 1.0) < 0.02, slopes
