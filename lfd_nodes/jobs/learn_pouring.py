@@ -93,6 +93,29 @@ PHMM's per-drink std (population, as the report) 5.26 → 3.34 ml (teacher 3.39)
 0.001 gave 3.43 ml. 0.01 keeps some conditioning for θ off the training
 line (the 1.5 l bottle) while the slope is within 1 % of the data's.
 
+Why the PHMM stops a few ml early (session 4, measured, not fixed)
+-----------------------------------------------------------------
+The last state is the return: its load (Tx) is narrow around the content
+left after the drink (σ ≈ 0.004 N m, ~6 ml), the pour state's is wide
+(σ ≈ 0.016 N m). GMRa's forward variable moves to the return state where
+the two likelihoods cross, ~1.7 σ of the narrow state BEFORE its mean,
+i.e. before the load the teacher ended at; and that state's regression
+of q(t+1) on q(t) covers both the teacher's last ~2 s of holding the tilt
+and the return itself (slope < 1), so the robot turns back as soon as it
+enters it. Fed the teacher's own held-out drinks (the recorded wrench),
+the forward variable enters the return state 1.6-2 s before the teacher
+starts to return (at a load rise of 0.064 vs 0.068 N m in the 894 ml
+drink). The robot's flow stops within 0.1 s of that switch (measured
+offline: glass ml at the switch = final ml). Result: ~6 ml short on
+average. A fifth state (to separate the end-of-pour hold from the return)
+did not work: 696 ml never returned (154 ml), 795 ml poured 74 ml
+(offline, ridge 0.05). The floor ``min_transition`` (1e-4) of GMRa also
+lets the forward variable jump back from the return state to the pour
+state after the return, when the returned bottle's inertial load looks
+like the pour state's: the bottle is lifted again to 40-60° (below this
+fill's lip) and lowered, over and over, until the cap (the "end tilt" of
+some trials); no ml is poured by it.
+
 Learning rate (25 Hz first; 5 Hz since session 3, after reproductions)
 -----------------------------------------------------------------------
 25 Hz was chosen before any result was looked at (a drink's phases last
