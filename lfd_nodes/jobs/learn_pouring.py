@@ -105,8 +105,9 @@ and the return itself (slope < 1), so the robot turns back as soon as it
 enters it. Fed the teacher's own held-out drinks (the recorded wrench),
 the forward variable enters the return state 1.6-2 s before the teacher
 starts to return (at a load rise of 0.064 vs 0.068 N m in the 894 ml
-drink). The robot's flow stops within 0.1 s of that switch (measured
-offline: glass ml at the switch = final ml). Result: ~6 ml short on
+drink; the ridge-0.05 model). The robot's flow stops within ~0.3 s of
+that switch (measured offline: glass ml at the switch within 0.6 ml of
+the final ml). Result: ~6 ml short on
 average. A fifth state (to separate the end-of-pour hold from the return)
 did not work: 696 ml never returned (154 ml), 795 ml poured 74 ml
 (offline, ridge 0.05). The floor ``min_transition`` (1e-4) of GMRa also
