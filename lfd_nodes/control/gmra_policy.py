@@ -119,6 +119,12 @@ def _float_list(key, value, length):
     return arr
 
 
+def rate_window_periods(rate_hz, window_s) -> int:
+    """Learning periods spanned by a wrench rate of ``window_s`` at ``rate_hz`` (at least 1): the
+    one rule for the learner (:func:`lfd_nodes.jobs.learn.candidate_inputs`) and the controller."""
+    return max(1, int(round(window_s * rate_hz)))
+
+
 @dataclass(frozen=True, eq=False)
 class PolicySpec:
     """What a controller must know about a learned model besides its parameters.
@@ -202,7 +208,7 @@ class PolicySpec:
     @property
     def rate_window_periods(self) -> int:
         """Learning periods spanned by a rate (0: no rates)."""
-        return 0 if self.rate_window_s is None else int(round(self.rate_window_s * self.learning_rate_hz))
+        return 0 if self.rate_window_s is None else rate_window_periods(self.learning_rate_hz, self.rate_window_s)
 
     @property
     def n_inputs(self) -> int:

@@ -34,18 +34,14 @@ __all__ = ["OfflinePour", "run_offline_pouring", "make_rig_for", "controller_pol
 
 def controller_policy(model_path, *, min_transition: float = 1e-4, forward: str | None = None):
     """The policy the ``controller`` node builds in mode ``gmra_position`` with its
-    default parameters (``lfd_nodes.nodes.controller.make_policy``; rebuilt here
-    without importing the node, which needs rclpy). ``forward`` overrides the
-    header's ``gmra.forward_inputs`` (None: the header's, as the node does)."""
-    from lfd_nodes.control.next_position import NextPositionPolicy
+    default parameters (:func:`lfd_nodes.control.modes.build_policy`, the node's factory).
+    ``forward`` overrides the header's ``gmra.forward_inputs`` (None: the header's, as the node does)."""
+    from lfd_nodes.control.modes import build_policy
     from lfd_nodes.sim.arm import ArmParams
-    from lfd_nodes.sim.kinematics import ARM_JOINTS, ArmKinematics
 
-    limits = ArmKinematics().joint_limits
-    return NextPositionPolicy.from_file(model_path, min_transition=min_transition, control_rate_hz=1000.0,
-                                        velocity_limits=tuple(ArmParams().velocity_limits),
-                                        joint_names=ARM_JOINTS, position_limits=(limits[:, 0], limits[:, 1]),
-                                        forward=forward)
+    return build_policy("gmra_position", model_path, control_rate_hz=1000.0,
+                        velocity_limits=tuple(ArmParams().velocity_limits), min_transition=min_transition,
+                        forward=forward)
 
 
 @dataclass
@@ -124,7 +120,7 @@ def run_offline_pouring(policy, calibration_path, fill_ml: float, *, seed: int, 
             q6s.append(np.degrees(s.position[j6]))
             glass.append(rig.volumes()[1])
             h = getattr(policy, "h", None)
-            hs.append(h if h is not None else None)
+            hs.append(None if h is None else np.array(h, dtype=float))
         rig.step()
         if stop_when_returned_s is not None and returned is not None and k * rig.dt > returned + stop_when_returned_s:
             break

@@ -206,20 +206,15 @@ def _per_demo(values, lengths, fn):
     return out
 
 
-def rate_window_periods(rate_hz, window_s) -> int:
-    """Learning periods spanned by a rate (at least 1)."""
-    return max(1, int(round(window_s * rate_hz)))
-
-
 def candidate_inputs(wrench, lengths, rate_hz, rate_window_s):
     """The inputs offered to the MI selection: ``[wrench (6), rates (6)]`` per sample.
 
     The rate of sample ``j`` of a demonstration is ``(w_j - w_{j-W}) / (W / rate_hz)`` with
-    ``W`` = :func:`rate_window_periods`, and 0 for its first ``W`` samples: what the controller
+    ``W`` = :func:`lfd_nodes.control.gmra_policy.rate_window_periods`, and 0 for its first ``W`` samples: what the controller
     computes online from its decimated stream (:meth:`lfd_nodes.control.gmra_policy.GMRaPolicy.features`).
     ``rate_window_s=None`` returns the wrench alone. Returns ``(values (N, 6 or 12), names)``.
     """
-    from lfd_nodes.control.gmra_policy import RATE_NAMES
+    from lfd_nodes.control.gmra_policy import RATE_NAMES, rate_window_periods
 
     wrench = np.asarray(wrench, dtype=float)
     if rate_window_s is None:

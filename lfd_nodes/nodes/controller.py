@@ -57,9 +57,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from lfd_nodes import topics
-from lfd_nodes.control.gmra_policy import GMRaPolicy, InputValidator, Watchdog
-from lfd_nodes.control.random_policy import RandomStrategy
-from lfd_nodes.control.rules import IfThenRules
+from lfd_nodes.control.gmra_policy import InputValidator, Watchdog
+from lfd_nodes.control.modes import build_policy
 from lfd_nodes.nodes import qos
 from lfd_nodes.nodes.runtime import (ExactStampSync, NodeLoop, ns_to_stamp, run_node, stamp_to_ns,
                                      wait_for_matched_subscribers)
@@ -113,25 +112,10 @@ def validate_config(c: ControllerConfig) -> ControllerConfig:
 
 
 def make_policy(c: ControllerConfig):
-    """The policy object of a mode (``reset()``, ``update(stamp_ns, wrench)``)."""
-    common = dict(control_rate_hz=c.control_rate_hz, velocity_limits=c.velocity_limits,
-                  joint_names=ARM_JOINTS)
-    if c.mode == "rules":
-        return IfThenRules(**common)
-    if c.mode == "random":
-        return RandomStrategy(c.seed, **common)
-    if c.mode == "gmra_position":
-        from lfd_nodes.control.next_position import NextPositionPolicy
-        from lfd_nodes.sim.kinematics import ArmKinematics
-
-        limits = ArmKinematics().joint_limits
-        return NextPositionPolicy.from_file(c.model, min_transition=c.min_transition,
-                                            position_limits=(limits[:, 0], limits[:, 1]), **common)
-    if c.mode == "impedance":  # the table rig: virtual springs on a PGMM (nodes/controller_impedance.py)
-        from lfd_nodes.control.impedance_policy import ImpedancePolicy
-
-        return ImpedancePolicy.from_file(c.model, control_rate_hz=c.control_rate_hz)
-    return GMRaPolicy.from_file(c.model, min_transition=c.min_transition, **common)
+    """The policy object of a mode (``reset()``, ``update(stamp_ns, wrench)``):
+    :func:`lfd_nodes.control.modes.build_policy` with this node's parameters."""
+    return build_policy(c.mode, c.model, control_rate_hz=c.control_rate_hz, velocity_limits=c.velocity_limits,
+                        min_transition=c.min_transition, seed=c.seed)
 
 
 class ControllerNode(Node):
