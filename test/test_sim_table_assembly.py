@@ -158,7 +158,11 @@ def test_straight_leg_within_tolerance_is_captured(rig):
 
 @pytest.mark.parametrize("case", ["tilted", "off_position"])
 def test_tilted_or_misplaced_leg_is_not_captured(rig, case):
-    ic = _leg_at_thread(rig, 1, tilt_deg=8.0) if case == "tilted" else _leg_at_thread(rig, 1, dx=0.012)
+    # tilted: resting on the rim of its end (its centre r·sin(tilt) higher); at 1 mm the rim
+    # started 2 mm inside the board and the contact stood the leg up about its seated tip
+    rim = 0.022 * math.sin(math.radians(8.0))
+    ic = _leg_at_thread(rig, 1, tilt_deg=8.0, height=0.001 + rim) if case == "tilted" \
+        else _leg_at_thread(rig, 1, dx=0.012)
     rig.reset(ic, seed=0)
     hold = SpringController(rig, K=2000.0)
     events = _run(rig, 200, partner=[0, 0, -5.0, 0, 0, 0], hold=hold)
@@ -167,6 +171,10 @@ def test_tilted_or_misplaced_leg_is_not_captured(rig, case):
     if case == "tilted":
         refused = [e for e in events if e["event"] == "capture_refused"]
         assert refused and refused[0]["thread"] == 1 and refused[0]["tilt_deg"] > 4.0, events
+        # held in the insert's mouth: pushed and tipping over, its tip does not leave the thread
+        assert {"event": "seated", "leg": 0, "thread": 1} in events, events
+        tip = rig.ground_truth()["leg"][:3]
+        assert np.hypot(*(tip - rig.thread_position(1))[:2]) < 0.005, tip
 
 
 def test_turning_sinks_by_the_pitch_and_pushing_alone_does_not(rig):

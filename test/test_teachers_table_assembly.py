@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from lfd_nodes.teachers.table_assembly import (PROFILES, TEACHER_STIFFNESS, ArmTeacher, PersonDraw,
-                                               Scene, TablePeople)
+                                               Scene, TablePeople, THREADS_TABLE, quat_matrix)
 
 THREADS = np.array([[0.2, 0.15, 0.0], [-0.2, 0.15, 0.0], [-0.2, -0.15, 0.0], [0.2, -0.15, 0.0]])
 DT = 0.001
@@ -116,6 +116,10 @@ def run_on_the_rig(seed, scenario, leg, cap_s=30.0, task_every=10):
     tracker = SceneTracker()
     tracker.reset(leg)
     phases, teacher_phases, captured, k = [], set(), False, 0
+    leg_dof = rig._leg_dofs[leg]
+    # while the person screws (or tries to): the tip's distance from where it is meant to be
+    goal = np.zeros(3) if scenario == "centre" else np.asarray(THREADS_TABLE[leg])
+    off_goal, max_axial = [], 0.0
     while k * rig.dt < cap_s and not people.done:
         sensed, truth = rig.read_sensors(), rig.ground_truth()
         t = (k + 1) * rig.dt
@@ -131,7 +135,14 @@ def run_on_the_rig(seed, scenario, leg, cap_s=30.0, task_every=10):
         if not phases or phases[-1] != people.partner.phase:
             phases.append(people.partner.phase)
         teacher_phases.add(people.arm_teacher.phase)
+        if people.partner.phase == "screw":
+            table = truth["table"]   # the tip in the table's frame: a compliant table yields to the push
+            tip = quat_matrix(table[3:]).T @ (np.asarray(truth["leg"][:3]) - table[:3])
+            off_goal.append(float(np.linalg.norm(tip - goal)))
+            max_axial = max(max_axial, abs(float(rig.data.qvel[leg_dof + 5])))
         k += 1
+    run_on_the_rig.screw = {"off_goal_end_m": off_goal[-1] if off_goal else None,
+                            "off_goal_max_m": max(off_goal, default=None), "max_axial_rad_s": max_axial}
     return people, phases, teacher_phases, captured
 
 
@@ -144,6 +155,12 @@ def test_unseen_situations_are_never_screwed_and_the_teacher_stays_compliant():
         assert people.done, (scenario, phases)                 # the person gives up
         assert "screw" in phases, (scenario, phases)
         assert teacher_phases == {"follow"}, scenario           # nothing to hold for
+        # the twist on a leg no thread holds is resisted by the hand's turning drag: before it the
+        # leg spun up to 6e4 rad/s and was thrown off the table (rig module notes)
+        screw = run_on_the_rig.screw
+        assert screw["max_axial_rad_s"] < 15.0, (scenario, screw)
+        # pushed at the centre the tip ends within 3 cm of it; tilted it is held in the insert's mouth
+        assert screw["off_goal_max_m"] < 0.08 and screw["off_goal_end_m"] < 0.04, (scenario, screw)
 
 
 def test_seeded_and_varied():

@@ -72,7 +72,8 @@ are rejected by name). ``name = "table_assembly"``, ``joint_names =
     turns]`` (published as ``task/assembly``, a PointStamped x, y, z).
 ``pop_events() -> list`` ``{"event": "captured", "leg", "thread"}``,
     ``{"event": "capture_refused", "leg", "thread", "reason": "tilted",
-    "tilt_deg"}`` (once per approach), ``{"event": "screwed_home", "leg",
+    "tilt_deg"}`` (once per approach), ``{"event": "seated", "leg", "thread"}``
+    (a tilted tip held in an insert's mouth), ``{"event": "screwed_home", "leg",
     "thread", "turns"}``.
 ``done()`` True ``done_delay_s`` after the active leg is screwed home.
 Constants: :data:`THREADS_IN_TABLE`, :data:`TABLE_GRASP_IN_TABLE` (table
@@ -145,8 +146,28 @@ nut sag ~0.5 mm/N under a push, sinking without turning; the spring
 gives 0.1 mm under a 20 N push. The slide's armature (0.5 kg) is
 numerical: it keeps that spring stable at dt = 1 ms. Turning meets dry
 friction ``thread_friction`` (1 N·m) and viscous drag
-``thread_turn_damping`` (0.5 N·m·s/rad): a 2 N·m twist turns ≈ 0.3 rev/s
-(assumed figures for a hanger bolt in a wooden insert). While
+``thread_turn_damping`` (0 by default) plus ``hand_turn_damping`` (below):
+with the defaults a 2 N·m twist turns ≈ 0.3 rev/s (assumed figures for a
+hanger bolt in a wooden insert).
+
+The hand's turning drag. ``hand_turn_damping`` (0.5 N·m·s/rad) is an
+implicit MuJoCo ``dof_damping`` on each leg's free joint, on its rotational
+dof about the leg's own axis (free-joint angular dofs are body-local; the
+leg body's z is its axis). Physically it is the torque–velocity limit of a
+turning wrist (a Hill-type muscle gives less torque the faster it turns):
+a person's twist of 3–4 N·m turns a free leg at ≈ 7 rad/s, not without
+bound. CHOICE, and why it is needed: about its axis a leg has ≈ 1e-4 kg·m²
+of inertia; a twist on a leg that is NOT in a thread (the unseen
+situations: pushed at the table's centre, or tilted over a thread) met
+nothing else — MuJoCo's default contacts carry no torsional friction — and
+spun the leg up to 6·10⁴ rad/s until it was thrown off the table (measured
+in every unseen-situation trial before this fix). A damper written into
+the person's wrench instead would act on a rate seen at 100 Hz and be
+unstable at this inertia; the implicit dof damping is stable at dt = 1 ms.
+Once captured the leg turns with the nut, so the same drag is the thread's
+viscous drag (``thread_turn_damping`` was 0.5 before and is now 0, keeping
+the screwing rate); after release it stands in for the leg's torsional
+friction on whatever it rests on. While
 the active leg is free, each tick the rig checks every free thread: the
 leg's screw end within ``capture_radius`` (6 mm) of the thread axis,
 within ``capture_height`` (4 mm) above the face, and the leg's axis within
@@ -155,7 +176,16 @@ on: the nut's joints at zero, a weld equality between leg and nut activated
 (``data.eq_active``) at the leg's current relative pose, and the leg's
 contacts off (it now passes through the board as it sinks). A leg that is
 in position but tilted is refused (event ``capture_refused``) and never
-captured until it is straightened. Screwed home: the sink reference within
+captured until it is straightened. CHOICE: such a leg is nevertheless
+"in the thread" as the thesis's unseen situation has it (§5.3.2): the rig
+has no hole geometry, so a tilted tip resting on the face within
+``seat_radius`` (15 mm, the insert's countersunk mouth) of a free thread is
+held there by a connect equality (``seat_leg_i_thread_j``, event
+``seated``): it can pivot and turn but not slide or roll away (without it,
+twisting a tilted leg rolled its rim across the board, up to 18 cm, which
+no insert allows). Straightened to within the tilt tolerance it is
+captured as usual; a seated leg is not lifted out again in this rig (no
+person here does so) — a limitation, until an episode's reset. Screwed home: the sink reference within
 0.1 mm of ``thread_pitch·thread_turns``.
 
 The mocap stand-in (OptiTrack-like, thesis §1.4.3: 12 cameras, 30 fps)
@@ -263,12 +293,14 @@ class TableAssemblyParams(RigParamsMixin):
     thread_pitch: float = 0.004           # m per turn
     thread_turns: float = 3.0             # turns to home
     thread_friction: float = 1.0          # N·m, dry friction of the turning thread
-    thread_turn_damping: float = 0.5      # N·m·s/rad, viscous drag of the thread in wood
+    thread_turn_damping: float = 0.0      # N·m·s/rad, viscous drag of the thread in wood (beyond the hand's)
+    hand_turn_damping: float = 0.5        # N·m·s/rad, on each leg about its own axis (module notes)
     thread_stiffness: float = 2.0e5       # N/m, axial stiffness of the engaged thread
     thread_damping: float = 300.0         # N·s/m
     capture_radius: float = 0.006         # m
     capture_height: float = 0.004         # m
     capture_tilt_deg: float = 4.0         # deg
+    seat_radius: float = 0.015            # m, the insert's mouth: a tilted tip this close is held there
     # mocap
     mocap_rate_hz: float = 30.0
     mocap_latency_s: float = 0.005
@@ -287,11 +319,11 @@ class TableAssemblyParams(RigParamsMixin):
     def __post_init__(self):
         for key in ("rot_stiffness", "rot_inertia", "damping_stiffness", "cartesian_mass",
                     "gc_damping", "null_stiffness", "null_damping", "thread_friction",
-                    "thread_stiffness", "thread_damping", "thread_turn_damping", "done_delay_s", "mocap_latency_s",
+                    "thread_stiffness", "thread_damping", "thread_turn_damping", "hand_turn_damping", "done_delay_s", "mocap_latency_s",
                     "mocap_position_sigma", "mocap_rotation_sigma_deg"):
             _finite_number(key, getattr(self, key), 0.0)
         for key in ("max_command_force", "max_command_torque", "thread_pitch", "thread_turns",
-                    "capture_radius", "capture_height", "mocap_rate_hz"):
+                    "capture_radius", "capture_height", "seat_radius", "mocap_rate_hz"):
             _finite_number(key, getattr(self, key), 0.0, lo_open=True)
         _finite_number("damping_ratio", self.damping_ratio, 0.0, 5.0)
         _finite_number("capture_tilt_deg", self.capture_tilt_deg, 0.0, 45.0)
@@ -373,6 +405,8 @@ class TableAssemblyRig(Rig):
         self._leg_geoms = [int(m.geom(f"leg_{i}_geom").id) for i in range(N_LEGS)]
         self._leg_qpos = [int(m.joint(f"leg_{i}_free").qposadr[0]) for i in range(N_LEGS)]
         self._leg_dofs = [int(m.joint(f"leg_{i}_free").dofadr[0]) for i in range(N_LEGS)]
+        for dof in self._leg_dofs:   # the hand's turning drag (module notes): dof 5 = about the leg's z
+            m.dof_damping[dof + 5] = p.hand_turn_damping
         self._leg_top = [int(m.site(f"leg_{i}_top").id) for i in range(N_LEGS)]
         self._threads = [int(m.site(f"thread_{j}").id) for j in range(N_LEGS)]
         self._sink = [int(m.joint(f"nut_{j}_sink").id) for j in range(N_LEGS)]
@@ -380,6 +414,8 @@ class TableAssemblyRig(Rig):
         self._weld = [[int(m.equality(f"weld_leg_{i}_thread_{j}").id) for j in range(N_LEGS)]
                       for i in range(N_LEGS)]
         self._park = [int(m.equality(f"park_leg_{i}").id) for i in range(N_LEGS)]
+        self._seat = [[int(m.equality(f"seat_leg_{i}_thread_{j}").id) for j in range(N_LEGS)]
+                      for i in range(N_LEGS)]
         self._contype = m.geom_contype[self._leg_geoms].copy()
         self._conaffinity = m.geom_conaffinity[self._leg_geoms].copy()
         self._ft = FTSensorReader(m, self.data)
@@ -404,6 +440,7 @@ class TableAssemblyRig(Rig):
         self._unit_bias = draw_bias(rng_unit, p.ft_sensor)
         mujoco.mj_setConst(m, self.data)
         self._leg_mass = float(m.body_mass[self._legs[0]])
+        self._leg_radius = float(m.geom_size[self._leg_geoms[0], 0])
         self._stages_of = None
         # per-tick buffers
         self._jacp = np.zeros((3, m.nv))
@@ -434,6 +471,14 @@ class TableAssemblyRig(Rig):
                 e.name1, e.name2 = f"nut_{j}", f"leg_{i}"
                 e.active = False
                 e.data[6] = 1.0  # an explicit relpose (set at capture)
+                e.solref = STIFF_SOLREF
+            for j in range(N_LEGS):
+                e = spec.add_equality()
+                e.name = f"seat_leg_{i}_thread_{j}"   # the tip in the insert's mouth (module notes)
+                e.type = mujoco.mjtEq.mjEQ_CONNECT
+                e.objtype = mujoco.mjtObj.mjOBJ_BODY
+                e.name1, e.name2 = f"nut_{j}", f"leg_{i}"
+                e.active = False
                 e.solref = STIFF_SOLREF
             e = spec.add_equality()
             e.name = f"park_leg_{i}"
@@ -565,6 +610,7 @@ class TableAssemblyRig(Rig):
         self._assembled = list(ic["assembled"])
         self._captured = None           # thread of the active leg, or None
         self._refused = set()           # threads that refused this approach
+        self._seated = None             # thread whose mouth holds the active leg's tip, or None
         self._home_at = None            # tick the active leg was screwed home
         self._mode = "gravity_compensation"
         self._F_cmd = np.zeros(6)
@@ -836,12 +882,20 @@ class TableAssemblyRig(Rig):
                 if j in self._assembled:
                     continue
                 rel = R_t.T @ (tip - d.site_xpos[self._threads[j]])
-                near = (math.hypot(rel[0], rel[1]) <= p.capture_radius
-                        and -0.003 <= rel[2] <= p.capture_height)
+                lateral = math.hypot(rel[0], rel[1])
+                # a tilted leg rests on the rim of its end: its centre stands r·sin(tilt) higher
+                rim = self._leg_radius * math.sin(math.radians(tilt))
+                in_mouth = lateral <= p.seat_radius and -0.003 <= rel[2] <= rim + 0.002   # on the face
+                if self._seated is None and tilt > p.capture_tilt_deg and in_mouth:
+                    self._seat_tip(i, j)
+                near = lateral <= p.capture_radius and -0.003 <= rel[2] <= p.capture_height
                 if not near:
                     self._refused.discard(j)
                     continue
                 if tilt <= p.capture_tilt_deg:
+                    if self._seated is not None:
+                        d.eq_active[self._seat[i][self._seated]] = 0
+                        self._seated = None
                     self._capture(i, j)
                     break
                 if j not in self._refused:
@@ -872,6 +926,18 @@ class TableAssemblyRig(Rig):
         self._captured = j
         self._events.append({"event": "captured", "leg": i, "thread": j})
         self._sense(None)
+
+    def _seat_tip(self, i, j) -> None:
+        """The tilted tip enters the insert's mouth: pinned where it is (module notes)."""
+        m, d = self.model, self.data
+        nut = int(m.body(f"nut_{j}").id)
+        eq = self._seat[i][j]
+        R = d.xmat[nut].reshape(3, 3)
+        m.eq_data[eq, 0:3] = R.T @ (d.xpos[self._legs[i]] - d.xpos[nut])   # anchor on the nut
+        m.eq_data[eq, 3:6] = 0.0                                            # the leg's tip
+        d.eq_active[eq] = 1
+        self._seated = j
+        self._events.append({"event": "seated", "leg": i, "thread": j})
 
     def _set_weld(self, eq, body1, leg) -> None:
         """Weld ``leg`` to ``body1`` (None: the world) at their current relative pose."""

@@ -355,7 +355,11 @@ class AssemblyPartner:
                     and t - self._since > wait(1):
                 self._enter("insert", t)
             return self._noisy(w), "leg"
-        push = np.array([0.0, 0.0, -d.push])
+        # pushing down ALONG THE LEG, as a person pressing a screw does: through the tip, no
+        # moment. (It was straight down: on a leg tilted 25 deg that tipped it further, against
+        # the hand's weak hold of its tilt, and the tip slid up to 18 cm off the thread.)
+        R_leg = quat_matrix(scene.leg[3:])
+        push = -d.push * R_leg[:, 2]
         if self.phase == "insert":
             w = self._hold_leg(scene, goal, axis, extra_force=push)
             if seen.in_thread or t - self._since > 1.0 / d.speed + wait(2):
