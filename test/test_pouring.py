@@ -154,6 +154,25 @@ def test_learning_job_on_the_closed_loop_execution(execution, tmp_path):
         assert np.all(np.tril(m.transmat_, -1) < 1e-3) and m.startprob_[0] > 0.99
 
 
+def test_hmm_on_whole_executions(execution, tmp_path):
+    # the thesis's alternative reading (§4.4.2.1: one HMM over complete executions): one
+    # training sequence per bag, said so in the header; anything else is refused by name
+    data = tmp_path / "data"
+    data.mkdir()
+    for i in range(2):
+        write_bag(data / f"demo_{i:03d}.mcap", execution.wrench, execution.qdot, execution.q,
+                  rig="pouring", index=i, seed=i, task=True)
+    learn_pouring(data, tmp_path / "m", rate_hz=25.0, n_states_range=(2, 3), k=3, seed=0,
+                  hmm_sequences="executions", progress=lambda s: None)
+    training = read_header(tmp_path / "m" / "hmm.npz")["extra"]["training"]
+    assert training["sequences"] == "executions" and len(training["lengths"]) == 2
+    drinks = read_header(tmp_path / "m" / "phmm.npz")["extra"]["training"]
+    assert drinks["sequences"] == "drinks" and drinks["n_drinks"] == 2
+    with pytest.raises(ValueError, match="hmm_sequences"):
+        learn_pouring(data, tmp_path / "x", rate_hz=25.0, n_states_range=(2, 3), hmm_sequences="days",
+                      progress=lambda s: None)
+
+
 def test_rest_state_slope_shows_a_shrinking_ridge():
     """A PHMM whose rest state's load is θ itself (two collinear θ components, as Fz and Tx):
     a large ridge flattens the map (slope < 1), the learner's PHMM_RIDGE keeps it within 2 %."""

@@ -13,13 +13,16 @@ Steps (:func:`learn_pouring`):
 
 1. MIFS-U (Algorithm 1, ``k = 3``) of the six wrench components against
    ``q(t+1)`` over the ``train`` executions.
-2. (a) An ergodic :class:`~lfd_nodes.learning.hmm.GaussianHMM` on the
-   standardised ``δ_t`` of the drinks of the ``train`` executions (each
-   drink one sequence, with 0.4 s of the rest before and after it: the
-   idle tail of an execution after its last drink, up to 30 s at the cap,
-   would otherwise make the rest state so sure of itself that GMRa never
-   leaves it; a reproduction is one drink from rest), states by BIC
-   (:func:`lfd_nodes.jobs.learn.bic_sweep`).
+2. (a) A :class:`~lfd_nodes.learning.hmm.GaussianHMM` (left-to-right,
+   "Topology" below) on the standardised ``δ_t`` of the drinks of the
+   ``train`` executions (each drink one sequence, with 0.4 s of the rest
+   before and after it: the idle tail of an execution after its last
+   drink, up to 30 s at the cap, would otherwise make the rest state so
+   sure of itself that GMRa never leaves it; a reproduction is one drink
+   from rest), states by BIC (:func:`left_to_right_bic_sweep`).
+   ``hmm_sequences="executions"`` (``--hmm-sequences executions``) trains
+   it on each execution instead, from its first drink's padded start to
+   its last drink's padded end (see "Whole executions" below).
 3. (b) A :class:`~lfd_nodes.learning.phmm.ParametricHMM` (3 states, the
    thesis's) on the drinks of ONE execution (the one whose metadata
    ``task_parameter.phmm`` is true, else the first train bag), each drink a
@@ -154,6 +157,25 @@ ever wins (measured: 0 returns in 3 of 3 trials with 5–12 states), while
 the load leaving the bottle — Fz and Tx rising, the thesis's θ
 components — is what tells the pour is over, and is what the person's
 100 ml is in the robot's senses.
+
+Whole executions (session 5, measured offline, not adopted)
+-----------------------------------------------------------
+The thesis's HMM "covers the beginning and the end of all the executions"
+with one component (§4.4.2.1), which reads as an HMM over complete
+executions, and it worked where a start lay inside that component. Tried
+in one process on ``data/pouring/seed0b`` (:mod:`lfd_nodes.eval.pouring_offline`,
+the nine 1 l fills of the evaluation plan 1000, 894, 795, 696, 950, 850,
+750, 598, 498 ml, seeds 7000+i, cap 26.8 s, stopped 2 s after a
+return): over the whole recorded executions (idle tail kept),
+left-to-right, BIC over 4-24 → 20 states: 122, 189, 138, 85, 144, 132,
+102, 0, 0 ml; ergodic, 2-16 → 10 states: 100, 0, 0, 0, 96, 0, 0, 0, 0 ml
+(at 1000 ml without returning the bottle); ergodic over the trimmed
+executions (what this option does), 2-16 → 9 states: 189, 0, 496, 0, 0,
+0, 0, 0, 0 ml. In that last model the start state is the
+rest state of every execution's beginning and end, and every one of the
+nine starts lies inside it (d² 0.2-8.5 against the χ² 95 % limit 9.49),
+so it does not show "works inside its first state" either; the drinks
+stay the default.
 
 Modelled joints (chosen after the first reproductions through the graph)
 -----------------------------------------------------------------------
@@ -380,7 +402,7 @@ def rest_state_slope(phmm, thetas, input_columns, mean, scale) -> dict:
 
 def learn_pouring(dataset_folder, out_dir, *, rate_hz=DEFAULT_RATE_HZ, n_states_range=DEFAULT_STATES,
                   k=3, seed=0, phmm_states=PHMM_STATES, ridge=PHMM_RIDGE, topology=TOPOLOGY,
-                  progress=print) -> dict:
+                  hmm_sequences="drinks", progress=print) -> dict:
     """Learn both models from ``dataset_folder`` into ``out_dir`` (see the module docstring).
 
     Returns a report dict (the two headers' main facts and the model paths).
@@ -447,7 +469,14 @@ def learn_pouring(dataset_folder, out_dir, *, rate_hz=DEFAULT_RATE_HZ, n_states_
               "selection": selection}
 
     # 2. (a) the HMM on the drinks of the train executions (each drink a sequence)
-    X, lengths = _stack(data, selected, drinks, jidx)
+    if hmm_sequences not in ("drinks", "executions"):
+        raise ValueError(f"hmm_sequences must be 'drinks' or 'executions', got {hmm_sequences!r}")
+    # executions: from the first drink's padded start to the last drink's padded end, the rests
+    # between drinks included; the idle tail after the last drink (up to 30 s at the cap) is not
+    # part of what was shown (step 2 of the module docstring)
+    hmm_ranges = drinks if hmm_sequences == "drinks" else \
+        [[(d[0][0], d[-1][1])] if d else [] for d in drinks]
+    X, lengths = _stack(data, selected, hmm_ranges, jidx)
     z, mean, scale = standardise(X)
     jcols = list(range(len(selected), len(selected) + len(jidx)))      # q(t) columns
     if topology == "left_to_right":
@@ -462,7 +491,7 @@ def learn_pouring(dataset_folder, out_dir, *, rate_hz=DEFAULT_RATE_HZ, n_states_
     hmm_path = out_dir / "hmm.npz"
     hmm_extra = dict(common, model="hmm", n_states=int(hmm.n_states), bic=bic_rows,
                      scaling={"columns": columns, "mean": mean.tolist(), "scale": scale.tolist()},
-                     training={"executions": [int(m.index) for m in data.metadata], "sequences": "drinks",
+                     training={"executions": [int(m.index) for m in data.metadata], "sequences": hmm_sequences,
                                "n_samples": int(lengths.sum()), "lengths": lengths.tolist(),
                                "log_likelihood": float(hmm.score(z, lengths))},
                      provenance=dict(provenance, config=config, config_hash=config_hash(config)))
@@ -528,11 +557,14 @@ def main(argv=None) -> int:
     ap.add_argument("--states", default=f"{DEFAULT_STATES[0]}-{DEFAULT_STATES[1]}", help="HMM BIC range lo-hi")
     ap.add_argument("--k", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--hmm-sequences", choices=("drinks", "executions"), default="drinks",
+                    help="the HMM's training sequences (module docstring, step 2)")
     a = ap.parse_args(argv)
     out = a.out_dir or ROOT / "models" / "pouring" / a.dataset.resolve().name
     try:
         lo, hi = (int(x) for x in a.states.split("-"))
-        report = learn_pouring(a.dataset, out, rate_hz=a.rate, n_states_range=(lo, hi), k=a.k, seed=a.seed)
+        report = learn_pouring(a.dataset, out, rate_hz=a.rate, n_states_range=(lo, hi), k=a.k, seed=a.seed,
+                               hmm_sequences=a.hmm_sequences)
     except (DatasetError, LearningError, ValueError) as e:
         print(f"learn_pouring: {e}", file=sys.stderr)
         return 1
