@@ -115,14 +115,19 @@ def test_segment_drinks_from_the_joints_alone():
     assert segment_drinks(q, rate_hz=100.0) == [(100, 300), (600, 900)]
 
 
-def test_learning_job_on_the_closed_loop_execution(execution, tmp_path):
+def _two_train_bags(execution, tmp_path):
+    """Two copies of the execution as two train bags (different seeds of the same run);
+    the PHMM takes the first."""
     data = tmp_path / "data"
     data.mkdir()
-    # two copies of the execution as two train bags (different seeds of the same run),
-    # the PHMM takes the first
     for i in range(2):
         write_bag(data / f"demo_{i:03d}.mcap", execution.wrench, execution.qdot, execution.q,
                   rig="pouring", index=i, seed=i, task=True)
+    return data
+
+
+def test_learning_job_on_the_closed_loop_execution(execution, tmp_path):
+    data = _two_train_bags(execution, tmp_path)
     out = tmp_path / "models"
     report = learn_pouring(data, out, rate_hz=25.0, n_states_range=(2, 4), k=3, seed=0,
                            progress=lambda s: None)
@@ -157,11 +162,7 @@ def test_learning_job_on_the_closed_loop_execution(execution, tmp_path):
 def test_hmm_on_whole_executions(execution, tmp_path):
     # the thesis's alternative reading (§4.4.2.1: one HMM over complete executions): one
     # training sequence per bag, said so in the header; anything else is refused by name
-    data = tmp_path / "data"
-    data.mkdir()
-    for i in range(2):
-        write_bag(data / f"demo_{i:03d}.mcap", execution.wrench, execution.qdot, execution.q,
-                  rig="pouring", index=i, seed=i, task=True)
+    data = _two_train_bags(execution, tmp_path)
     learn_pouring(data, tmp_path / "m", rate_hz=25.0, n_states_range=(2, 3), k=3, seed=0,
                   hmm_sequences="executions", progress=lambda s: None)
     training = read_header(tmp_path / "m" / "hmm.npz")["extra"]["training"]
