@@ -105,7 +105,9 @@ def test_teacher_stiffness_per_phase_from_config():
 
 def run_on_the_rig(seed, scenario, leg, cap_s=30.0, task_every=10):
     """The people on the real MuJoCo rig, in one process: what the partner node does per tick
-    (the scene from the joint states and, every ``task_every`` ticks, task/leg and task/assembly)."""
+    (the scene from the joint states and, every ``task_every`` ticks, task/leg and task/assembly).
+    Also returns, for the person's screw phase, the tip's distance from its goal (table frame, m)
+    and the leg's largest rate about its own axis (rad/s)."""
     from lfd_nodes.sim.table_assembly import TableAssemblyRig
     from lfd_nodes.teachers.table_assembly import SceneTracker
 
@@ -141,23 +143,22 @@ def run_on_the_rig(seed, scenario, leg, cap_s=30.0, task_every=10):
             off_goal.append(float(np.linalg.norm(tip - goal)))
             max_axial = max(max_axial, abs(float(rig.data.qvel[leg_dof + 5])))
         k += 1
-    run_on_the_rig.screw = {"off_goal_end_m": off_goal[-1] if off_goal else None,
-                            "off_goal_max_m": max(off_goal, default=None), "max_axial_rad_s": max_axial}
-    return people, phases, teacher_phases, captured
+    screw = {"off_goal_end_m": off_goal[-1] if off_goal else None,
+             "off_goal_max_m": max(off_goal, default=None), "max_axial_rad_s": max_axial}
+    return people, phases, teacher_phases, captured, screw
 
 
 def test_unseen_situations_are_never_screwed_and_the_teacher_stays_compliant():
     # On the real rig, not the toy: the toy's leg (a point tip clamped at the table plane) cannot
     # be held tilted by 25 deg over a thread, so the person never got to insert it there.
     for scenario in ("centre", "tilted"):
-        people, phases, teacher_phases, captured = run_on_the_rig(2, scenario, leg=1)
+        people, phases, teacher_phases, captured, screw = run_on_the_rig(2, scenario, leg=1)
         assert not captured, scenario
         assert people.done, (scenario, phases)                 # the person gives up
         assert "screw" in phases, (scenario, phases)
         assert teacher_phases == {"follow"}, scenario           # nothing to hold for
         # the twist on a leg no thread holds is resisted by the hand's turning drag: before it the
         # leg spun up to 6e4 rad/s and was thrown off the table (rig module notes)
-        screw = run_on_the_rig.screw
         assert screw["max_axial_rad_s"] < 15.0, (scenario, screw)
         # pushed at the centre the tip ends within 3 cm of it; tilted it is held in the insert's mouth
         assert screw["off_goal_max_m"] < 0.08 and screw["off_goal_end_m"] < 0.04, (scenario, screw)
