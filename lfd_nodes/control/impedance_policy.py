@@ -28,7 +28,10 @@ Frames (``N_P = 2``, §5.3.1) — :func:`frames_for`:
   it is screwed changes the mocap orientation by whole turns without
   changing the task, and would smear a stiff component around a ring in the
   leg frame. A TILT changes the swing rotation, so a leg tilted in a thread
-  (§5.3.2, Fig. 5.7b) is far from every stiff component in its frame.
+  (§5.3.2, Fig. 5.7b) is far from every stiff component in its frame —
+  but Eq. (5.2) normalises the influences, and when the compliant
+  components are farther still the nearest stiff one wins anyway (measured
+  in session 5: README, table-assembly results).
 
 Learning rate. The controller decimates its inputs exactly as the learner
 resampled the bags (:mod:`lfd_nodes.jobs.learn_table`): the wrench is the
