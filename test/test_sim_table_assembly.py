@@ -177,6 +177,20 @@ def test_tilted_or_misplaced_leg_is_not_captured(rig, case):
         assert np.hypot(*(tip - rig.thread_position(1))[:2]) < 0.005, tip
 
 
+def test_a_seated_leg_straightened_is_let_go_and_captured(rig):
+    # tilted 8 deg in the insert's mouth, 3 mm off the axis; a moment about -x stands it up
+    rim = 0.022 * math.sin(math.radians(8.0))
+    rig.reset(_leg_at_thread(rig, 1, dx=0.003, tilt_deg=8.0, height=0.001 + rim), seed=0)
+    hold = SpringController(rig, K=2000.0)
+    events = _run(rig, 100, partner=[0, 0, -5.0, 0, 0, 0], hold=hold)
+    assert [e["event"] for e in events][:1] == ["seated"], events
+    events += _run(rig, 1500, partner=[0, 0, -3.0, -0.4, 0, 0], hold=hold)
+    names = [e["event"] for e in events]
+    assert "unseated" in names and "captured" in names, names
+    assert names.index("unseated") < names.index("captured"), names
+    assert rig.ground_truth()["assembly"][:2].tolist() == [0.0, 1.0]
+
+
 def test_turning_sinks_by_the_pitch_and_pushing_alone_does_not(rig):
     rig.reset(_leg_at_thread(rig, 0), seed=0)
     hold = SpringController(rig, K=2000.0)

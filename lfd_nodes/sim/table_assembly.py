@@ -73,7 +73,8 @@ are rejected by name). ``name = "table_assembly"``, ``joint_names =
 ``pop_events() -> list`` ``{"event": "captured", "leg", "thread"}``,
     ``{"event": "capture_refused", "leg", "thread", "reason": "tilted",
     "tilt_deg"}`` (once per approach), ``{"event": "seated", "leg", "thread"}``
-    (a tilted tip held in an insert's mouth), ``{"event": "screwed_home", "leg",
+    (a tilted tip held in an insert's mouth), ``{"event": "unseated", "leg", "thread"}``
+    (let go when straightened), ``{"event": "screwed_home", "leg",
     "thread", "turns"}``.
 ``done()`` True ``done_delay_s`` after the active leg is screwed home.
 Constants: :data:`THREADS_IN_TABLE`, :data:`TABLE_GRASP_IN_TABLE` (table
@@ -183,9 +184,10 @@ has no hole geometry, so a tilted tip resting on the face within
 held there by a connect equality (``seat_leg_i_thread_j``, event
 ``seated``): it can pivot and turn but not slide or roll away (without it,
 twisting a tilted leg rolled its rim across the board, up to 18 cm, which
-no insert allows). Straightened to within the tilt tolerance it is
-captured as usual; a seated leg is not lifted out again in this rig (no
-person here does so) — a limitation, until an episode's reset. Screwed home: the sink reference within
+no insert allows). Straightened to within the tilt tolerance it is let go
+(event ``unseated``) and captured as usual if its tip is within
+``capture_radius``, else free to be placed; a seated, still tilted leg is
+not lifted out in this rig (no person here does so) — a limitation. Screwed home: the sink reference within
 0.1 mm of ``thread_pitch·thread_turns``.
 
 The mocap stand-in (OptiTrack-like, thesis §1.4.3: 12 cameras, 30 fps)
@@ -878,6 +880,12 @@ class TableAssemblyRig(Rig):
             tip = d.xpos[self._legs[i]]
             axis = d.xmat[self._legs[i]].reshape(3, 3)[:, 2]
             tilt = math.degrees(math.acos(max(-1.0, min(1.0, float(axis @ R_t[:, 2])))))
+            if self._seated is not None and tilt <= p.capture_tilt_deg:
+                # straightened: the mouth lets go (captured below this tick if it is close enough,
+                # else free to be placed; it was held up to seat_radius off the axis)
+                d.eq_active[self._seat[i][self._seated]] = 0
+                self._events.append({"event": "unseated", "leg": i, "thread": self._seated})
+                self._seated = None
             for j in range(N_LEGS):
                 if j in self._assembled:
                     continue
@@ -893,9 +901,6 @@ class TableAssemblyRig(Rig):
                     self._refused.discard(j)
                     continue
                 if tilt <= p.capture_tilt_deg:
-                    if self._seated is not None:
-                        d.eq_active[self._seat[i][self._seated]] = 0
-                        self._seated = None
                     self._capture(i, j)
                     break
                 if j not in self._refused:
