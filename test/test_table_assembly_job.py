@@ -91,7 +91,7 @@ def test_trial_metrics_windows_and_criteria():
     trace = np.r_[np.full(600, 100.0), np.full(400, 2000.0)]
     partner = np.zeros((n, 6))
     partner[500:, 2] = -8.0
-    trial = {"path": "trial_000.mcap", "leg": 2, "thread": thread, "turns": turns,
+    trial = {"path": "trial_000.mcap", "leg_index": 2, "thread": thread, "turns": turns,
              "events": [{"event": "screwed_home"}], "partner": partner,
              "partner_frame": np.array(["table"] * 500 + ["leg"] * 500)}
     levels = {"level": 450.0}
@@ -109,6 +109,16 @@ def test_trial_metrics_windows_and_criteria():
     soft = trial_metrics(trial, {"trace": np.full(n, 100.0)}, levels, "tilted")
     assert soft["compliant_while_pushed"] is True and soft["ratio"] is None
     assert soft["trace_before_capture"] is None and soft["stiff_before_capture"] is None
+    assert soft["leg_range_m"] is None                   # no mocap in this trial dict
+    # a leg thrown off the table (the pre-session-5 rig) makes the trial invalid, never compliant
+    leg = np.zeros((n, 7))
+    leg[:, :3] = [0.9, 0.3, 0.1]
+    trial["leg"] = leg
+    assert trial_metrics(trial, {"trace": np.full(n, 100.0)}, levels, "tilted")["compliant_while_pushed"] is True
+    leg[-10:, :3] = [40.0, -3.0, 7.0]
+    thrown = trial_metrics(trial, {"trace": np.full(n, 100.0)}, levels, "tilted")
+    assert thrown["leg_in_workspace"] is False and thrown["compliant_while_pushed"] is None
+    assert thrown["leg_range_m"] == pytest.approx(np.linalg.norm([40.0, -3.0, 7.0]), abs=1e-3)
 
 
 def test_reproduction_figure_takes_the_replays_by_bag(tmp_path):

@@ -33,6 +33,12 @@ stiff, however soft.)
 * compliant in an unseen situation: the blended trace stays below
   ``level`` for at least 90 % of the pushing window (and its mean is below);
 * "fails an unseen situation": not compliant there in at least one trial.
+
+Physical validity: ``leg_range_m``, the largest distance of the mocap leg
+from the base over the trial; beyond :data:`LEG_WORKSPACE_M` the trial is
+not a valid account of the task (until session 5 a free leg could spin up
+and be thrown off the table: rig notes) and its unseen-situation verdict
+is None — it never counts as compliant.
 """
 from __future__ import annotations
 
@@ -50,6 +56,7 @@ PUSH_FZ = -2.0          # N, person 1 pushing the leg down
 COMPLIANT_SHARE = 0.9   # of the pushing window below the model's compliant level
 STIFF_COMPLIANT_RATIO = 5.0  # the issue's stiff/compliant trace ratio
 BEFORE_CAPTURE_S = 1.0  # s before a thread captures the leg: person 1 placing it over the thread
+LEG_WORKSPACE_M = 2.0   # m from the base: the arm reaches ~1.2 m, the leg stand is at 1.1 m
 
 
 def _topic(bag, suffix):
@@ -201,6 +208,10 @@ def trial_metrics(trial: dict, replay: dict, levels: dict, scenario: str) -> dic
            "captured": bool(captured.any()), "screwed_home": home,
            "duration_s": round(len(trace) * 1e-3, 3),
            "command_mismatch_n": replay.get("command_mismatch_n")}
+    leg = np.asarray(trial.get("leg", np.zeros((0, 7))), dtype=float)      # mocap poses (N, 7)
+    has = leg.ndim == 2 and leg.shape[0] > 0 and leg.shape[1] >= 3
+    out["leg_range_m"] = round(float(np.linalg.norm(leg[:, :3], axis=1).max()), 3) if has else None
+    out["leg_in_workspace"] = None if out["leg_range_m"] is None else out["leg_range_m"] <= LEG_WORKSPACE_M
     before = ~captured & (np.cumsum(captured) == 0)
     screwing = captured & (trial["turns"] < 2.97)
     out["trace_compliant_phase"] = float(trace[before].mean()) if before.any() else None
@@ -232,6 +243,8 @@ def trial_metrics(trial: dict, replay: dict, levels: dict, scenario: str) -> dic
         out["compliant_while_pushed"] = bool(below >= COMPLIANT_SHARE and out["trace_push_mean"] < levels["level"])
     else:
         out["compliant_while_pushed"] = None
+    if out["leg_in_workspace"] is False:
+        out["compliant_while_pushed"] = None      # not a valid trial (module notes)
     return out
 
 
@@ -259,7 +272,8 @@ def evaluate_model_trials(trials_dir, model_path, progress=print) -> dict:
               "unseen_compliant": {s: (sum(bool(v) for v in vs), len(vs)) for s, vs in unseen.items()},
               "stiff_before_capture": (sum(bool(r["stiff_before_capture"]) for r in assemble),
                                        sum(r["stiff_before_capture"] is not None for r in assemble)),
-              "max_command_mismatch_n": max((r["command_mismatch_n"] or 0.0) for r in rows) if rows else None}
+              "max_command_mismatch_n": max((r["command_mismatch_n"] or 0.0) for r in rows) if rows else None,
+              "legs_out_of_workspace": sum(r.get("leg_in_workspace") is False for r in rows)}
     return {"trials": rows, "totals": totals, "_replays": keep, "_model": model}
 
 

@@ -320,15 +320,16 @@ def write_report(summary, path) -> Path:
               f"{t['unseen_compliant']}; stiff in the {BEFORE_CAPTURE_S:g} s before a capture (the leg placed over "
               f"its thread, §1.4.3) {tuple(t.get('stiff_before_capture', ()))}; "
               f"model level {t['levels']['level']:.1f} N/m; replay vs recorded "
-              f"command, max |diff| {_fmt(t['max_command_mismatch_n'], 6)} N", "",
-              "| bag | scenario | leg | captured | home | trace compliant | trace before capture | trace stiff | ratio | trace pushed (mean) | compliant pushed | replay = commands |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              f"command, max |diff| {_fmt(t['max_command_mismatch_n'], 6)} N; trials whose leg left the "
+              f"workspace (> 2 m from the base: not valid) {t.get('legs_out_of_workspace', 'n/a')}", "",
+              "| bag | scenario | leg | captured | home | trace compliant | trace before capture | trace stiff | ratio | trace pushed (mean) | compliant pushed | replay = commands | leg range m |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for m in r["trials"]:
             L.append(f"| {m['bag']} | {m['scenario']} | {m['leg']} | {m['captured']} | {m['screwed_home']} | "
                      f"{_fmt(m['trace_compliant_phase'], 1)} | {_fmt(m.get('trace_before_capture'), 1)} | "
                      f"{_fmt(m['trace_stiff_phase'], 1)} | "
                      f"{_fmt(m['ratio'])} | {_fmt(m.get('trace_push_mean'), 1)} | {m['compliant_while_pushed']} | "
-                     f"{_replay_ok(m)} |")
+                     f"{_replay_ok(m)} | {_fmt(m.get('leg_range_m'), 2)} |")
         L.append("")
     for key, cap in (("reproduction", "influences and stiffness in reproduction (Fig. 5.5)"),
                      ("axes", "stiffness per axis (Fig. 5.6)"), ("unseen", "unseen situations (Fig. 5.7)")):
