@@ -137,6 +137,13 @@ def _leg_at_thread(rig, j, dx=0.0, tilt_deg=0.0, height=0.001):
                                    *_quat_xyzw([1.0, 0.0, 0.0], tilt_deg)]}
 
 
+def _resting_tilted(rig, j, tilt_deg, dx=0.0):
+    """Leg 0 tilted ``tilt_deg`` over thread j, resting on the rim of its end (its centre
+    r·sin(tilt) above the face, 1 mm clear)."""
+    rim = rig._leg_radius * math.sin(math.radians(tilt_deg))
+    return _leg_at_thread(rig, j, dx=dx, tilt_deg=tilt_deg, height=0.001 + rim)
+
+
 def _run(rig, ticks, partner=None, hold=None):
     events = []
     for _ in range(ticks):
@@ -158,11 +165,9 @@ def test_straight_leg_within_tolerance_is_captured(rig):
 
 @pytest.mark.parametrize("case", ["tilted", "off_position"])
 def test_tilted_or_misplaced_leg_is_not_captured(rig, case):
-    # tilted: resting on the rim of its end (its centre r·sin(tilt) higher); at 1 mm the rim
-    # started 2 mm inside the board and the contact stood the leg up about its seated tip
-    rim = 0.022 * math.sin(math.radians(8.0))
-    ic = _leg_at_thread(rig, 1, tilt_deg=8.0, height=0.001 + rim) if case == "tilted" \
-        else _leg_at_thread(rig, 1, dx=0.012)
+    # tilted: resting on its rim (with the centre 1 mm up the rim started 2 mm inside the
+    # board and the contact stood the leg up about its seated tip)
+    ic = _resting_tilted(rig, 1, 8.0) if case == "tilted" else _leg_at_thread(rig, 1, dx=0.012)
     rig.reset(ic, seed=0)
     hold = SpringController(rig, K=2000.0)
     events = _run(rig, 200, partner=[0, 0, -5.0, 0, 0, 0], hold=hold)
@@ -179,8 +184,7 @@ def test_tilted_or_misplaced_leg_is_not_captured(rig, case):
 
 def test_a_seated_leg_straightened_is_let_go_and_captured(rig):
     # tilted 8 deg in the insert's mouth, 3 mm off the axis; a moment about -x stands it up
-    rim = 0.022 * math.sin(math.radians(8.0))
-    rig.reset(_leg_at_thread(rig, 1, dx=0.003, tilt_deg=8.0, height=0.001 + rim), seed=0)
+    rig.reset(_resting_tilted(rig, 1, 8.0, dx=0.003), seed=0)
     hold = SpringController(rig, K=2000.0)
     events = _run(rig, 100, partner=[0, 0, -5.0, 0, 0, 0], hold=hold)
     assert [e["event"] for e in events][:1] == ["seated"], events

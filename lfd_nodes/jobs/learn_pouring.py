@@ -171,11 +171,12 @@ left-to-right, BIC over 4-24 → 20 states: 122, 189, 138, 85, 144, 132,
 102, 0, 0 ml; ergodic, 2-16 → 10 states: 100, 0, 0, 0, 96, 0, 0, 0, 0 ml
 (at 1000 ml without returning the bottle); ergodic over the trimmed
 executions (what this option does), 2-16 → 9 states: 189, 0, 496, 0, 0,
-0, 0, 0, 0 ml. In that last model the start state is the
-rest state of every execution's beginning and end, and every one of the
-nine starts lies inside it (d² 0.2-8.5 against the χ² 95 % limit 9.49),
-so it does not show "works inside its first state" either; the drinks
-stay the default.
+0, 0, 0, 0 ml. (The two idle-tail runs patched this module's sequence
+ranges in a throw-away script; the option trims.) In the ergodic
+whole-execution model the start state is the rest state of every
+execution's beginning and end, and every one of the nine starts lies
+inside it (d² 0.2-8.5 against the χ² 95 % limit 9.49), so it does not
+show "works inside its first state" either; the drinks stay the default.
 
 Modelled joints (chosen after the first reproductions through the graph)
 -----------------------------------------------------------------------

@@ -886,13 +886,13 @@ class TableAssemblyRig(Rig):
                 d.eq_active[self._seat[i][self._seated]] = 0
                 self._events.append({"event": "unseated", "leg": i, "thread": self._seated})
                 self._seated = None
+            # a tilted leg rests on the rim of its end: its centre stands r·sin(tilt) higher
+            rim = self._leg_radius * math.sin(math.radians(tilt))
             for j in range(N_LEGS):
                 if j in self._assembled:
                     continue
                 rel = R_t.T @ (tip - d.site_xpos[self._threads[j]])
                 lateral = math.hypot(rel[0], rel[1])
-                # a tilted leg rests on the rim of its end: its centre stands r·sin(tilt) higher
-                rim = self._leg_radius * math.sin(math.radians(tilt))
                 in_mouth = lateral <= p.seat_radius and -0.003 <= rel[2] <= rim + 0.002   # on the face
                 if self._seated is None and tilt > p.capture_tilt_deg and in_mouth:
                     self._seat_tip(i, j)

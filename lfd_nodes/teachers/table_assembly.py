@@ -356,8 +356,9 @@ class AssemblyPartner:
                 self._enter("insert", t)
             return self._noisy(w), "leg"
         # pushing down ALONG THE LEG, as a person pressing a screw does: through the tip, no
-        # moment. (It was straight down: on a leg tilted 25 deg that tipped it further, against
-        # the hand's weak hold of its tilt, and the tip slid up to 18 cm off the thread.)
+        # moment (straight down, on a leg tilted 25 deg, it tipped the leg further against the
+        # hand's weak hold of its tilt). The tip's sliding off the thread was the twist ROLLING
+        # the tilted rim across the board; the rig's seat in the insert's mouth stops that.
         R_leg = quat_matrix(scene.leg[3:])
         push = -d.push * R_leg[:, 2]
         if self.phase == "insert":
