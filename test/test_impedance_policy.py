@@ -123,3 +123,55 @@ def test_fast_replay_equals_the_tick_by_tick_policy(trained):
     assert np.allclose(slow["h"], fast["h"]) and np.allclose(slow["command"], fast["command"])
     assert np.allclose(slow["trace"], fast["trace"])
     assert fast["trace"][-1] > 5 * fast["trace"][340]
+
+
+def _tilted(leg7, degrees=25.0):
+    """The same leg pose tilted about a horizontal axis through its screw end (Fig. 5.7b)."""
+    a = np.radians(degrees) / 2
+    q = np.array([np.sin(a), 0.0, 0.0, np.cos(a)])               # about x, [qx, qy, qz, qw]
+    x1, y1, z1, w1 = q
+    x2, y2, z2, w2 = leg7[3:]
+    prod = [w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2, w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2, w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2]
+    return np.r_[leg7[:3], prod]
+
+
+def test_leg_frame_gate_keeps_the_screwing_and_refuses_a_leg_no_component_has_seen(trained):
+    from lfd_nodes.control.impedance_policy import leg_gate_d2
+
+    model, _, data, phase, _ = trained
+    i = int(np.flatnonzero(phase == 1)[30])
+    x, w, leg = data.x[i], data.wrench[i], data.leg[i]
+    # at a demonstrated screwing datapoint only components with no influence anyway are gated
+    h, _, gated = model.influences(x[None], w[None], leg[None])
+    h52, _ = model.responsibilities(x[None], w[None], leg[None])
+    assert not gated[0, h52[0].argmax()] and h52[0].max() > 0.99
+    assert np.all(h52[gated] < 1e-6) and np.allclose(h, h52, atol=1e-6)
+    on = ImpedancePolicy(model)
+    _run(on, x, w, leg)
+    stiff = np.trace(on.stiffness_now)
+    # the same wrench and tip, the leg tilted 25 degrees: far from every component in the leg frame
+    tilted = _tilted(leg)
+    d2 = model.leg_frame_d2(x[None], tilted[None])[0]
+    assert d2.min() > leg_gate_d2(0.999) == pytest.approx(16.266, abs=1e-3)
+    on.reset()
+    f = _run(on, x + [0, 0, -0.01], w, tilted)
+    assert on.gated.all() and np.all(on.h == 0) and np.all(f == 0)
+    assert np.trace(on.stiffness_now) == 0 < stiff
+    # the gate off (1.0): Eq. (5.2) alone, the influences sum to one again
+    off = ImpedancePolicy(model, limits=PolicyLimits(leg_gate=1.0))
+    _run(off, x, w, tilted)
+    assert not off.gated.any() and off.h.sum() == pytest.approx(1.0)
+    for bad in (0.0, 1.5, float("nan"), True):
+        with pytest.raises(ValueError, match="leg_gate"):
+            PolicyLimits(leg_gate=bad)
+
+
+def test_a_model_without_a_leg_frame_is_never_gated(trained):
+    _, _, data, phase, _ = trained
+    model, _ = fit_impedance_model(data, selected=[3, 4], frames=("robot",), n_init=1)
+    i = int(np.flatnonzero(phase == 1)[30])
+    h, _, gated = model.influences(data.x[i:i + 1], data.wrench[i:i + 1], None)
+    assert not gated.any() and h.sum() == pytest.approx(1.0)
+    with pytest.raises(Exception, match="no leg frame"):
+        model.leg_frame_d2(data.x[i:i + 1], data.leg[i:i + 1])

@@ -31,7 +31,29 @@ Frames (``N_P = 2``, §5.3.1) — :func:`frames_for`:
   (§5.3.2, Fig. 5.7b) is far from every stiff component in its frame —
   but Eq. (5.2) normalises the influences, and when the compliant
   components are farther still the nearest stiff one wins anyway (measured
-  in session 5: README, table-assembly results).
+  in session 5: README, table-assembly results). Hence the leg-frame gate
+  below.
+
+The leg-frame gate (CHOICE, beyond the thesis; :meth:`ImpedanceModel.influences`).
+A component acts only where its Gaussian in the LEG frame covers where the
+end effector is relative to the leg: a component whose leg-frame position
+block gives a Mahalanobis distance beyond the chi-square quantile
+``PolicyLimits.leg_gate`` (3 degrees of freedom; 0.999 -> d² = 16.27) has its
+influence removed, and the removed share is compliant (it pulls with no
+spring; the rest is NOT renormalised, so a leg seen where no component has
+seen it leaves the arm compliant, the safe state of issue 7 item 4). Why:
+in the thesis one broad compliant component "encodes the remaining points in
+the data space" (§5.3.1), so an unexplained leg pose falls to it; our
+demonstrations have two narrow compliant behaviours (learn_table notes,
+step 3) and Eq. (5.2)'s normalisation then hands a tilted leg to the nearest
+(stiff) component although its leg-frame d² is ~10³. Measured before the
+gate was written (session 6, model ``s5/full``, the 18 trial bags of session
+5): the winning component's leg-frame d² while screwing, max 9.7 over the 12
+assembly trials (no influence gated in the screwing windows, <= 0.6 % outside
+them); in the tilted trials' push windows median 588–1052 (98–100 % of the
+influence gated). Models without a leg frame (force_only) are not gated:
+nothing to see with. ``leg_gate = 1.0`` turns the gate off (the thesis's
+Eq. (5.2) alone).
 
 Learning rate. The controller decimates its inputs exactly as the learner
 resampled the bags (:mod:`lfd_nodes.jobs.learn_table`): the wrench is the
@@ -71,7 +93,7 @@ from lfd_nodes.learning.model_io import load_model, register_model
 from lfd_nodes.learning.pgmm import ParametricGMM
 
 __all__ = ["FRAMES", "ImpedanceModel", "ImpedancePolicy", "PolicyLimits", "frames_for",
-           "swing_rotation", "quat_to_matrix", "model_columns"]
+           "swing_rotation", "quat_to_matrix", "model_columns", "leg_gate_d2"]
 
 #: Candidate frame names a model may use, in the order they enter the PGMM.
 FRAMES = ("robot", "leg")
@@ -198,6 +220,12 @@ def frames_for(frames, n_features, leg_pose7=None, n=None, *, axis_body=LEG_AXIS
     return A, b
 
 
+def leg_gate_d2(quantile):
+    """The leg-frame gate's bound: the chi-square quantile with 3 degrees of freedom (d²)."""
+    from scipy.stats import chi2
+    return float(chi2.ppf(quantile, 3))
+
+
 def model_columns(positions, wrench, selected):
     """The datapoints ``xi = [x, wrench[selected]]`` (§5.1.2), shape (N, 3 + len(selected))."""
     x = np.atleast_2d(np.asarray(positions, dtype=float))
@@ -280,6 +308,39 @@ class ImpedanceModel:
         means, _ = self.pgmm.product(A, b)
         return self.pgmm.predict_proba(X, A, b), means[..., :3]
 
+    def leg_frame_d2(self, positions, leg_pose7):
+        """Mahalanobis distance² of ``x`` to each component's leg-frame position block, (N, K).
+
+        ``(x^(L) - Z^mu_{i,L,x})^T (Z^Sigma_{i,L,xx})^-1 (x^(L) - Z^mu_{i,L,x})`` with
+        ``x^(L) = A_L^-1 (x - b_L)`` (the argument of Eq. (5.3), position block only).
+        """
+        if "leg" not in self.frames:
+            raise LearningError("the model has no leg frame")
+        x = np.atleast_2d(np.asarray(positions, dtype=float))
+        A, b = self.frames_for(leg_pose7, n=x.shape[0])
+        j = self.frames.index("leg")
+        xl = np.linalg.solve(A[:, j, :3, :3], (x - b[:, j, :3])[..., None])[..., 0]   # (N, 3)
+        d = xl[:, None, :] - self.pgmm.means_[None, :, j, :3]                         # (N, K, 3)
+        prec = np.linalg.inv(self.pgmm.covars_[:, j, :3, :3])                         # (K, 3, 3)
+        return np.einsum("nki,kij,nkj->nk", d, prec, d)
+
+    def influences(self, positions, wrench, leg_pose7=None, *, leg_gate=0.999):
+        """The influences the springs use: Eq. (5.2) with the leg-frame gate (module notes).
+
+        Returns
+        -------
+        h : ndarray, shape (N, K)
+            ``h_{n,i}``, zero for the components gated out (rows sum to <= 1).
+        mu_x : ndarray, shape (N, K, 3)
+        gated : ndarray of bool, shape (N, K)
+        """
+        h, mu = self.responsibilities(positions, wrench, leg_pose7)
+        gated = np.zeros(h.shape, dtype=bool)
+        if "leg" in self.frames and leg_gate < 1.0:
+            gated = self.leg_frame_d2(positions, leg_pose7) > leg_gate_d2(leg_gate)
+            h = np.where(gated, 0.0, h)
+        return h, mu, gated
+
     def _to_arrays(self):
         gp, ga = self.pgmm._to_arrays()
         params = {"pgmm": gp, "selected": list(self.selected), "frames": list(self.frames),
@@ -315,17 +376,23 @@ class PolicyLimits:
         Cartesian stiffness range tops at 5000 N/m; 3000 leaves margin).
     stale_s : s of sim time after which a leg pose is too old (the mocap
         runs at 30 Hz: 0.2 s is six frames lost).
+    leg_gate : the leg-frame gate's chi-square quantile (module notes), in
+        (0, 1]; 1.0 turns the gate off.
     """
 
     force_limit: float = 60.0
     stiffness_limit: float = 3000.0
     stale_s: float = 0.2
+    leg_gate: float = 0.999
 
     def __post_init__(self):
         for key in ("force_limit", "stiffness_limit", "stale_s"):
             v = getattr(self, key)
             if isinstance(v, bool) or not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{key} must be a positive number, got {v!r}")
+        g = self.leg_gate
+        if isinstance(g, bool) or not (isinstance(g, (int, float)) and 0.0 < g <= 1.0):
+            raise ValueError(f"leg_gate must be a quantile in (0, 1] (1 = off), got {g!r}")
 
 
 def clip_stiffness(K, limit):
@@ -349,7 +416,8 @@ class ImpedancePolicy:
     Attributes
     ----------
     h : ndarray, shape (K,)
-        Influences of the last model step (zeros while compliant by safety).
+        Influences of the last model step (zeros while compliant by safety;
+        zero for the components the leg-frame gate removed, ``gated``).
     stiffness_now : ndarray, shape (3, 3)
         ``sum_i h_i K_i`` of the last model step (Fig. 5.5), N/m.
     reason : str
@@ -386,6 +454,7 @@ class ImpedancePolicy:
         self._sum = np.zeros(6)
         self._count = 0
         self.h = np.zeros(k)
+        self.gated = np.zeros(k, dtype=bool)
         self.mu_x = np.zeros((k, 3))
         self.stiffness_now = np.zeros((3, 3))
         self._engaged = False
@@ -436,8 +505,10 @@ class ImpedancePolicy:
             mean = self._sum / self._count
             self._sum[:] = 0.0
             self._count = 0
-            h, mu = self.model.responsibilities(x[None], mean[None], None if leg is None else leg[None])
+            h, mu, gated = self.model.influences(x[None], mean[None], None if leg is None else leg[None],
+                                                 leg_gate=self.limits.leg_gate)
             h, mu = h[0], mu[0]
+            self.gated = gated[0]
             if not (np.all(np.isfinite(h)) and np.all(np.isfinite(mu))):
                 self.n_nonfinite += 1
                 return self._disengage("non-finite model output")

@@ -47,7 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lfd_nodes.control.impedance_policy import ImpedancePolicy
+from lfd_nodes.control.impedance_policy import ImpedancePolicy, PolicyLimits
 from lfd_nodes.learning.model_io import load_model
 from lfd_nodes.learning.stiffness import split_compliant
 from lfd_nodes.sim import lwr_kinematics as kin
@@ -122,9 +122,9 @@ def read_trial(path) -> dict:
     return out
 
 
-def replay_trial(trial: dict, model) -> dict:
+def replay_trial(trial: dict, model, limits: PolicyLimits = PolicyLimits()) -> dict:
     """The policy over the recorded inputs: per tick ``h`` (K,), trace, diag of K(t), F_d."""
-    policy = ImpedancePolicy(model)
+    policy = ImpedancePolicy(model, limits=limits)
     n = len(trial["t_ns"])
     k = model.n_components
     h = np.zeros((n, k))
@@ -146,7 +146,7 @@ def replay_trial(trial: dict, model) -> dict:
     return out
 
 
-def replay_trial_fast(trial: dict, model) -> dict:
+def replay_trial_fast(trial: dict, model, limits: PolicyLimits = PolicyLimits()) -> dict:
     """:func:`replay_trial` vectorised (the evaluation's version; same numbers when no input is
     refused mid-trial, which ``command_mismatch_n`` checks against the recorded commands).
 
@@ -156,7 +156,7 @@ def replay_trial_fast(trial: dict, model) -> dict:
     recomputed each tick from the current ``x`` and clipped to the force limit."""
     from lfd_nodes.control.impedance_policy import clip_stiffness
 
-    policy = ImpedancePolicy(model)
+    policy = ImpedancePolicy(model, limits=limits)
     n = len(trial["t_ns"])
     K = clip_stiffness(model.stiffness, policy.limits.stiffness_limit)
     kc = model.n_components
@@ -172,7 +172,7 @@ def replay_trial_fast(trial: dict, model) -> dict:
         csum = np.vstack([np.zeros((1, 6)), np.cumsum(trial["wrench"], axis=0)])
         wmean = (csum[steps + 1] - csum[steps + 1 - p]) / p
         legs = trial["leg"][li[steps]] if "leg" in model.frames else None
-        hs, mus = model.responsibilities(trial["x"][steps], wmean, legs)
+        hs, mus, _ = model.influences(trial["x"][steps], wmean, legs, leg_gate=policy.limits.leg_gate)
         idx = np.searchsorted(steps, np.arange(n), side="right") - 1      # last step at or before
         ok = idx >= 0
         h[ok], mu[ok] = hs[idx[ok]], mus[idx[ok]]

@@ -83,6 +83,7 @@ class ControllerConfig:
     use_sim_time: bool
     seed: int = 0
     wait_for_subscribers: int = 0
+    leg_gate: float = 0.999
 
 
 def validate_config(c: ControllerConfig) -> ControllerConfig:
@@ -108,6 +109,8 @@ def validate_config(c: ControllerConfig) -> ControllerConfig:
         raise ValueError("input_frame must not be empty")
     if not (math.isfinite(c.min_transition) and c.min_transition >= 0):
         raise ValueError(f"min_transition must be >= 0, got {c.min_transition!r}")
+    if not (math.isfinite(c.leg_gate) and 0.0 < c.leg_gate <= 1.0):
+        raise ValueError(f"leg_gate must be a quantile in (0, 1] (1 = off), got {c.leg_gate!r}")
     return c
 
 
@@ -115,7 +118,7 @@ def make_policy(c: ControllerConfig):
     """The policy object of a mode (``reset()``, ``update(stamp_ns, wrench)``):
     :func:`lfd_nodes.control.modes.build_policy` with this node's parameters."""
     return build_policy(c.mode, c.model, control_rate_hz=c.control_rate_hz, velocity_limits=c.velocity_limits,
-                        min_transition=c.min_transition, seed=c.seed)
+                        min_transition=c.min_transition, seed=c.seed, leg_gate=c.leg_gate)
 
 
 class ControllerNode(Node):
@@ -130,6 +133,9 @@ class ControllerNode(Node):
         p("control_rate_hz", 1000.0, d(description="rate of the input samples"))
         p("input_frame", topics.FRAME_FT_BASE_ALIGNED, d(description="frame_id the input wrench must carry"))
         p("min_transition", 1e-4, d(description="HMM: floor on transition probabilities (recovery, §4.3.3.2)"))
+        p("leg_gate", 0.999, d(description="mode impedance: chi-square quantile of the leg-frame gate "
+                                           "(a component acts only where its leg-frame Gaussian covers the "
+                                           "end effector; 1.0 = off, Eq. (5.2) alone)"))
         p("seed", 0, d(description="mode random: seed before the first episode notice (then the episode's seed)"))
         p("wait_for_subscribers", 0, d(description="before answering any input, wait until the command topic has "
                                                    "this many matched subscribers (e.g. 2: the sim and a recorder)"))
@@ -141,7 +147,8 @@ class ControllerNode(Node):
                 velocity_limits=tuple(float(v) for v in g("velocity_limits")),
                 control_rate_hz=float(g("control_rate_hz")), input_frame=g("input_frame"),
                 min_transition=float(g("min_transition")), use_sim_time=bool(g("use_sim_time")),
-                seed=int(g("seed")), wait_for_subscribers=int(g("wait_for_subscribers"))))
+                seed=int(g("seed")), wait_for_subscribers=int(g("wait_for_subscribers")),
+                leg_gate=float(g("leg_gate"))))
             self.policy = make_policy(self.cfg)
         except ValueError as e:  # ModelFileError is one, and names the file
             log.fatal(f"cannot start: {e}")
