@@ -121,7 +121,7 @@ def test_fast_replay_equals_the_tick_by_tick_policy(trained):
              "leg_t": t_ns[5::33], "leg": data.leg[src][5::33]}
     slow, fast = replay_trial(trial, model), replay_trial_fast(trial, model)
     assert np.allclose(slow["h"], fast["h"]) and np.allclose(slow["command"], fast["command"])
-    assert np.allclose(slow["trace"], fast["trace"])
+    assert np.allclose(slow["trace"], fast["trace"]) and np.allclose(slow["gated"], fast["gated"])
     assert fast["trace"][-1] > 5 * fast["trace"][340]
 
 

@@ -95,8 +95,10 @@ def test_trial_metrics_windows_and_criteria():
              "events": [{"event": "screwed_home"}], "partner": partner,
              "partner_frame": np.array(["table"] * 500 + ["leg"] * 500)}
     levels = {"level": 450.0}
-    m = trial_metrics(trial, {"trace": trace, "command_mismatch_n": 0.0}, levels, "assemble")
+    gated = np.r_[np.full(600, 0.5), np.full(400, 0.01)]
+    m = trial_metrics(trial, {"trace": trace, "command_mismatch_n": 0.0, "gated": gated}, levels, "assemble")
     assert m["ratio"] == pytest.approx(20.0) and m["screwed_home"] and m["captured"]
+    assert m["gated_screwing"] == pytest.approx(0.01)
     assert m["trace_before_capture"] == pytest.approx(100.0) and m["stiff_before_capture"] is False
     early = trace.copy()
     early[:600] = 1500.0                          # stiff while the leg is placed over its thread
@@ -106,8 +108,10 @@ def test_trial_metrics_windows_and_criteria():
     trial.update(thread=np.full(n, -1.0), turns=np.zeros(n), events=[])
     stiff = trial_metrics(trial, {"trace": np.r_[np.full(500, 100.0), np.full(500, 900.0)]}, levels, "centre")
     assert stiff["compliant_while_pushed"] is False and stiff["push_window_s"] == pytest.approx(0.5)
-    soft = trial_metrics(trial, {"trace": np.full(n, 100.0)}, levels, "tilted")
+    soft = trial_metrics(trial, {"trace": np.full(n, 100.0), "gated": np.r_[np.zeros(500), np.full(500, 0.9)]},
+                         levels, "tilted")
     assert soft["compliant_while_pushed"] is True and soft["ratio"] is None
+    assert soft["gated_push"] == pytest.approx(0.9) and soft["gated_screwing"] is None
     assert soft["trace_before_capture"] is None and soft["stiff_before_capture"] is None
     assert soft["leg_range_m"] is None                   # no mocap in this trial dict
     # a leg thrown off the table (the pre-session-5 rig) makes the trial invalid, never compliant

@@ -129,6 +129,7 @@ def replay_trial(trial: dict, model, limits: PolicyLimits = PolicyLimits()) -> d
     k = model.n_components
     h = np.zeros((n, k))
     diag = np.zeros((n, 3))
+    gated = np.zeros(n)
     fd = np.zeros((n, 6))
     legs_t, legs = trial["leg_t"], trial["leg"]
     j = -1
@@ -139,8 +140,9 @@ def replay_trial(trial: dict, model, limits: PolicyLimits = PolicyLimits()) -> d
         leg, leg_t = (legs[j], int(legs_t[j])) if j >= 0 else (None, None)
         fd[i] = policy.update(t, trial["wrench"][i], trial["x"][i], leg, leg_t)
         h[i] = policy.h
+        gated[i] = 1.0 - policy.h.sum() if policy._engaged else 0.0
         diag[i] = np.diag(policy.stiffness_now)
-    out = {"h": h, "stiffness_diag": diag, "trace": diag.sum(axis=1), "command": fd}
+    out = {"h": h, "stiffness_diag": diag, "trace": diag.sum(axis=1), "command": fd, "gated": gated}
     if "command" in trial:
         out["command_mismatch_n"] = float(np.abs(trial["command"] - fd).max())
     return out
@@ -168,6 +170,7 @@ def replay_trial_fast(trial: dict, model, limits: PolicyLimits = PolicyLimits())
     steps = np.arange(i0 + p - 1, n, p)
     h = np.zeros((n, kc))
     mu = np.zeros((n, kc, 3))
+    gated = np.zeros(n)
     if len(steps):
         csum = np.vstack([np.zeros((1, 6)), np.cumsum(trial["wrench"], axis=0)])
         wmean = (csum[steps + 1] - csum[steps + 1 - p]) / p
@@ -176,13 +179,14 @@ def replay_trial_fast(trial: dict, model, limits: PolicyLimits = PolicyLimits())
         idx = np.searchsorted(steps, np.arange(n), side="right") - 1      # last step at or before
         ok = idx >= 0
         h[ok], mu[ok] = hs[idx[ok]], mus[idx[ok]]
+        gated[ok] = 1.0 - hs[idx[ok]].sum(axis=1)
     f = np.einsum("nk,kij,nkj->ni", h, K, mu - trial["x"][:, None, :])
     norm = np.linalg.norm(f, axis=1)
     over = norm > policy.limits.force_limit
     f[over] *= (policy.limits.force_limit / norm[over])[:, None]
     fd = np.hstack([f, np.zeros((n, 3))])
     diag = np.einsum("nk,kii->ni", h, K)
-    out = {"h": h, "stiffness_diag": diag, "trace": diag.sum(axis=1), "command": fd}
+    out = {"h": h, "stiffness_diag": diag, "trace": diag.sum(axis=1), "command": fd, "gated": gated}
     if "command" in trial:
         out["command_mismatch_n"] = float(np.abs(trial["command"] - fd).max())
     return out
@@ -225,6 +229,8 @@ def trial_metrics(trial: dict, replay: dict, levels: dict, scenario: str) -> dic
     else:
         out["trace_before_capture"] = out["stiff_before_capture"] = None
     out["trace_stiff_phase"] = float(trace[screwing].mean()) if screwing.any() else None
+    g = replay.get("gated")
+    out["gated_screwing"] = float(g[screwing].mean()) if g is not None and screwing.any() else None
     if out["trace_compliant_phase"] and out["trace_stiff_phase"] is not None:
         out["ratio"] = out["trace_stiff_phase"] / max(out["trace_compliant_phase"], 1e-9)
     else:
@@ -240,6 +246,8 @@ def trial_metrics(trial: dict, replay: dict, levels: dict, scenario: str) -> dic
         out["trace_push_mean"] = float(trace[pushing].mean())
         out["trace_push_p95"] = float(np.percentile(trace[pushing], 95))
         out["share_below_level"] = below
+        g = replay.get("gated")
+        out["gated_push"] = float(g[pushing].mean()) if g is not None else None
         out["compliant_while_pushed"] = bool(below >= COMPLIANT_SHARE and out["trace_push_mean"] < levels["level"])
     else:
         out["compliant_while_pushed"] = None

@@ -194,6 +194,9 @@ def evaluate(dataset_folder, models_dir, trials_root, results_dir, *, runs=None,
     truth = teacher_truth(data)
     summary = {"dataset": str(dataset_folder), "models": str(models_dir), "selection": learn["selection"],
                "learning": {}, "reproduction": {}, "runs": runs or {}}
+    from lfd_nodes.control.impedance_policy import PolicyLimits, leg_gate_d2
+    summary["leg_gate"] = PolicyLimits().leg_gate          # what the trials' controllers ran with
+    summary["leg_gate_d2"] = leg_gate_d2(summary["leg_gate"]) if summary["leg_gate"] < 1.0 else None
     for name in MODELS:
         if name not in learn["models"]:
             continue
@@ -311,7 +314,11 @@ def write_report(summary, path) -> Path:
                           for r in rec["stiff_components"]), ""]
     L += [f"![streams of a demonstration]({summary['figures']['demo']})", "",
           f"![components]({summary['figures']['components']})", "",
-          f"![stiffness]({summary['figures']['stiffness_bars']})", "", "## Reproduction (§5.3.2)", ""]
+          f"![stiffness]({summary['figures']['stiffness_bars']})", "", "## Reproduction (§5.3.2)", "",
+          f"The controller's leg-frame gate (`lfd_nodes/control/impedance_policy.py`, module notes): "
+          f"leg_gate {summary.get('leg_gate', 'n/a')} — a component acts only while the end effector lies "
+          f"within d² {_fmt(summary.get('leg_gate_d2'))} of its leg-frame Gaussian; \"gated\" columns: the "
+          f"share of Eq. (5.2)'s influence removed (compliant), mean over the screwing / pushed window.", ""]
     for name, r in summary["reproduction"].items():
         t = r["totals"]
         L += [f"### {name}", "",
@@ -322,13 +329,14 @@ def write_report(summary, path) -> Path:
               f"model level {t['levels']['level']:.1f} N/m; replay vs recorded "
               f"command, max |diff| {_fmt(t['max_command_mismatch_n'], 6)} N; trials whose leg left the "
               f"workspace (> 2 m from the base: not valid) {t.get('legs_out_of_workspace', 'n/a')}", "",
-              "| bag | scenario | leg | captured | home | trace compliant | trace before capture | trace stiff | ratio | trace pushed (mean) | compliant pushed | replay = commands | leg range m |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "| bag | scenario | leg | captured | home | trace compliant | trace before capture | trace stiff | ratio | trace pushed (mean) | compliant pushed | gated screwing | gated pushed | replay = commands | leg range m |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for m in r["trials"]:
             L.append(f"| {m['bag']} | {m['scenario']} | {m['leg']} | {m['captured']} | {m['screwed_home']} | "
                      f"{_fmt(m['trace_compliant_phase'], 1)} | {_fmt(m.get('trace_before_capture'), 1)} | "
                      f"{_fmt(m['trace_stiff_phase'], 1)} | "
                      f"{_fmt(m['ratio'])} | {_fmt(m.get('trace_push_mean'), 1)} | {m['compliant_while_pushed']} | "
+                     f"{_fmt(m.get('gated_screwing'), 3)} | {_fmt(m.get('gated_push'), 3)} | "
                      f"{_replay_ok(m)} | {_fmt(m.get('leg_range_m'), 2)} |")
         L.append("")
     for key, cap in (("reproduction", "influences and stiffness in reproduction (Fig. 5.5)"),
