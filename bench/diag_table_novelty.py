@@ -16,6 +16,12 @@ within.
 
     .venv/bin/python bench/diag_table_novelty.py models/table_assembly/s5/full.npz \\
         data/table_assembly/s5 results/table_assembly/trials/full
+
+Second, for models with a leg frame, what the controller's leg-frame gate
+does (:meth:`lfd_nodes.control.impedance_policy.ImpedanceModel.influences`,
+session 6): per trial, the winning component's leg-frame d² over the window
+(median, max) and the share of Eq. (5.2)'s influence the gate removes,
+inside the window and outside it (``--leg-gate``, default the controller's).
 """
 from __future__ import annotations
 
@@ -27,7 +33,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from lfd_nodes.control.impedance_policy import model_columns  # noqa: E402
+from lfd_nodes.control.impedance_policy import PolicyLimits, leg_gate_d2, model_columns  # noqa: E402
 from lfd_nodes.eval.table_assembly import PUSH_FZ, read_trial  # noqa: E402
 from lfd_nodes.jobs.learn_table import DEFAULT_RATE_HZ, load_table_dataset  # noqa: E402
 from lfd_nodes.learning.model_io import load_model  # noqa: E402
@@ -67,6 +73,7 @@ def main(argv=None) -> int:
     ap.add_argument("dataset", type=Path)
     ap.add_argument("trials", type=Path)
     ap.add_argument("--percentile", type=float, default=99.9)
+    ap.add_argument("--leg-gate", type=float, default=PolicyLimits().leg_gate)
     a = ap.parse_args(argv)
     model = load_model(a.model)
     thr = thresholds(model, a.dataset, a.percentile)
@@ -89,8 +96,16 @@ def main(argv=None) -> int:
             print(f"{bag.name} {tr['scenario']:8s} (no window)")
             continue
         ratio = d2[win] / thr[top[win]]
-        print(f"{bag.name} {tr['scenario']:8s} within the threshold {np.mean(ratio <= 1.0):.3f} of the window, "
-              f"median d²/threshold {np.median(ratio):.2f}")
+        line = (f"{bag.name} {tr['scenario']:8s} within the threshold {np.mean(ratio <= 1.0):.3f} of the window, "
+                f"median d²/threshold {np.median(ratio):.2f}")
+        if "leg" in model.frames:
+            h52 = model.pgmm.predict_proba(X, A, b)
+            dl = model.leg_frame_d2(tr["x"][idx], leg)
+            gated = (h52 * (dl > leg_gate_d2(a.leg_gate))).sum(axis=1)
+            wl = dl[np.arange(len(idx)), top][win]
+            line += (f" | winner's leg-frame d² median {np.median(wl):.1f} max {wl.max():.1f}; influence gated "
+                     f"in the window {gated[win].mean():.3f}, outside {gated[~win].mean() if (~win).any() else 0:.3f}")
+        print(line)
     return 0
 
 

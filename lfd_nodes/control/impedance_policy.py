@@ -48,10 +48,11 @@ demonstrations have two narrow compliant behaviours (learn_table notes,
 step 3) and Eq. (5.2)'s normalisation then hands a tilted leg to the nearest
 (stiff) component although its leg-frame d² is ~10³. Measured before the
 gate was written (session 6, model ``s5/full``, the 18 trial bags of session
-5): the winning component's leg-frame d² while screwing, max 9.7 over the 12
-assembly trials (no influence gated in the screwing windows, <= 0.6 % outside
-them); in the tilted trials' push windows median 588–1052 (98–100 % of the
-influence gated). Models without a leg frame (force_only) are not gated:
+5, every 20 ms: ``bench/diag_table_novelty.py``): the winning component's
+leg-frame d² while screwing, max 8.5 over the 12 assembly trials (no
+influence gated in the screwing windows, <= 0.7 % outside them); in the
+tilted trials' push windows median 587–1053 (98–100 % of the influence
+gated). Models without a leg frame (force_only) are not gated:
 nothing to see with. ``leg_gate = 1.0`` turns the gate off (the thesis's
 Eq. (5.2) alone).
 
