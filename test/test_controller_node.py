@@ -213,6 +213,8 @@ def test_corrupt_model_file_exits_non_zero_naming_the_file(world, tmp_path):
     ({"watchdog_s": 0.0}, "watchdog_s"),
     ({"velocity_limits": (1.0,) * 5}, "velocity_limits"),
     ({"use_sim_time": False}, "use_sim_time must be true"),
+    ({"leg_gate": 0.0}, "leg_gate"),
+    ({"leg_gate": float("nan")}, "leg_gate"),
 ])
 def test_parameters_are_validated_by_name(change, message):
     from lfd_nodes.nodes.controller import ControllerConfig, validate_config
