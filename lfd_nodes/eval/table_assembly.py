@@ -256,15 +256,16 @@ def trial_metrics(trial: dict, replay: dict, levels: dict, scenario: str) -> dic
     return out
 
 
-def evaluate_model_trials(trials_dir, model_path, progress=print) -> dict:
-    """Replay and measure every trial bag of one model; returns per-trial metrics and totals."""
+def evaluate_model_trials(trials_dir, model_path, progress=print, limits: PolicyLimits = PolicyLimits()) -> dict:
+    """Replay and measure every trial bag of one model (the policy with ``limits``, as the trials'
+    controller ran it); returns per-trial metrics and totals."""
     model = load_model(model_path)
     levels = model_levels(model)
     rows, keep = [], {}
     for path in sorted(Path(trials_dir).glob("trial_*.mcap")):
         trial = read_trial(path)
         scenario = trial["scenario"]
-        rep = replay_trial_fast(trial, model)
+        rep = replay_trial_fast(trial, model, limits)
         m = trial_metrics(trial, rep, levels, scenario)
         rows.append(m)
         keep[path.name] = (trial, rep)

@@ -180,8 +180,12 @@ def _fmt(v, d=2):
     return "n/a" if v is None else (f"{v:.{d}f}" if isinstance(v, float) else str(v))
 
 
-def evaluate(dataset_folder, models_dir, trials_root, results_dir, *, runs=None, progress=print) -> dict:
-    """Numbers, figures and ``report.md`` (module notes); returns the summary dict."""
+def evaluate(dataset_folder, models_dir, trials_root, results_dir, *, runs=None, progress=print,
+             leg_gate=None) -> dict:
+    """Numbers, figures and ``report.md`` (module notes); returns the summary dict.
+
+    ``leg_gate``: the controllers' leg-frame gate in the trials (None: the controller's default),
+    so the replays run the policy the trials ran."""
     from lfd_nodes.jobs.learn_table import load_table_dataset
     from lfd_nodes.learning.model_io import load_model
 
@@ -195,7 +199,7 @@ def evaluate(dataset_folder, models_dir, trials_root, results_dir, *, runs=None,
     summary = {"dataset": str(dataset_folder), "models": str(models_dir), "selection": learn["selection"],
                "learning": {}, "reproduction": {}, "runs": runs or {}}
     from lfd_nodes.control.impedance_policy import PolicyLimits, leg_gate_d2
-    summary["leg_gate"] = PolicyLimits().leg_gate          # what the trials' controllers ran with
+    summary["leg_gate"] = PolicyLimits().leg_gate if leg_gate is None else float(leg_gate)
     summary["leg_gate_d2"] = leg_gate_d2(summary["leg_gate"]) if summary["leg_gate"] < 1.0 else None
     for name in MODELS:
         if name not in learn["models"]:
@@ -214,7 +218,8 @@ def evaluate(dataset_folder, models_dir, trials_root, results_dir, *, runs=None,
         if not tdir.is_dir():
             continue
         progress(f"  evaluating the {name} trials")
-        per_model[name] = evaluate_model_trials(tdir, Path(models_dir) / f"{name}.npz", progress=progress)
+        per_model[name] = evaluate_model_trials(tdir, Path(models_dir) / f"{name}.npz", progress=progress,
+                                                limits=PolicyLimits(leg_gate=summary["leg_gate"]))
         summary["reproduction"][name] = {"totals": per_model[name]["totals"], "trials": per_model[name]["trials"]}
     figures = {"mi": fig_mi(learn["selection"], figs / "mi.png"),
                "components": fig_components(data, full, phases, legs, figs / "components.png"),

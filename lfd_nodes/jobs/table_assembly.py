@@ -18,7 +18,9 @@ the learning.
    leg-only ablations.
 4. Reproduction (:func:`run_reproduction`): the graph with person 1 alone
    (``partner`` in ``role:=reproduction``) and the ``controller`` in
-   ``impedance`` mode in the teacher's place; ``--trials`` trials of each leg
+   ``impedance`` mode in the teacher's place (its leg-frame gate
+   ``--leg-gate``, default 0.999; 1.0 = off, recorded in each bag's run
+   config); ``--trials`` trials of each leg
    and of each unseen situation (§5.3.2: the leg pushed at the centre of
    the table; a leg in a thread tilted so it cannot be screwed) with the
    full model, and the unseen situations (plus one trial per leg) with each
@@ -34,6 +36,7 @@ import sys
 import time
 from pathlib import Path
 
+from lfd_nodes.control.impedance_policy import PolicyLimits
 from lfd_nodes.launch import ROOT, LaunchError, NodeSpec, load_config
 
 RIG = "table_assembly"
@@ -41,6 +44,7 @@ DEMOS = 16                  # §5.3.1: "sixteen demonstrations (four ... for eac
 TRIALS = 3
 DEMO_CAP_S = 45.0           # s of sim time per demonstration (a demonstration takes ~20 s)
 TRIAL_CAP_S = 40.0          # s of sim time per trial
+LEG_GATE = PolicyLimits().leg_gate   # the controller's leg-frame gate (impedance_policy notes)
 PROFILES = ("steady", "quick", "hesitant")
 UNSEEN = ("centre", "tilted")
 TRIAL_TOPICS = ["joint_states", "ft_sensor/compensated", "robot/wrench_command", "partner/wrench",
@@ -113,9 +117,11 @@ def record_dataset(out: Path, *, demos: int, seed: int, cap_s: float = DEMO_CAP_
 
 
 def run_reproduction(out: Path, model: Path, initial_conditions, extras, *, seed: int,
-                     cap_s: float = TRIAL_CAP_S, timeout_s: float = 7200.0, first_index: int = 0) -> dict:
+                     cap_s: float = TRIAL_CAP_S, timeout_s: float = 7200.0, first_index: int = 0,
+                     leg_gate: float = LEG_GATE) -> dict:
     """One graph: ``recorder``, ``ft_filter``, ``partner`` (person 1 alone), ``controller``
-    (impedance, ``model``) and ``sim`` in lockstep with one episode per initial condition."""
+    (impedance, ``model``, its leg-frame gate ``leg_gate``) and ``sim`` in lockstep with one
+    episode per initial condition."""
     from lfd_nodes.jobs.record import ensure_domain_id, run_episodes, summarize
 
     out = Path(out)
@@ -134,13 +140,14 @@ def run_reproduction(out: Path, model: Path, initial_conditions, extras, *, seed
                       # "auto" a controller discovered late lost the first ticks' commands)
                       lockstep_inputs=json.dumps(["wrench_command", "partner_wrench"]),
                       on_finish="exit", first_index=int(first_index))
-    run_config = {"rig": RIG, "config": load_config(RIG), "sim": sim_params, "model": str(model)}
+    run_config = {"rig": RIG, "config": load_config(RIG), "sim": sim_params, "model": str(model),
+                  "controller": {"leg_gate": float(leg_gate)}}
     t0 = time.monotonic()
     recorder = NodeSpec("recorder", params={
         "output_dir": str(out), "topics": TRIAL_TOPICS, "name_template": "trial_{index:03d}.mcap",
         "config_json": json.dumps(run_config, sort_keys=True, default=str)})
     actors = [NodeSpec("partner", params={"role": "reproduction"}),
-              NodeSpec("controller", params={"mode": "impedance", "model": str(model),
+              NodeSpec("controller", params={"mode": "impedance", "model": str(model), "leg_gate": float(leg_gate),
                                                "wait_for_subscribers": 2})]  # its commands: sim + recorder
     # the filter answers once the controller and the recorder have matched its output
     # (lfd_nodes.nodes.runtime.wait_for_matched_subscribers: under load a trial lost its first three)
@@ -163,7 +170,11 @@ def main(argv=None) -> int:
     ap.add_argument("--dataset", type=Path, default=None, help="learn from this dataset (skip recording)")
     ap.add_argument("--models", type=Path, default=None, help="use these models (skip learning)")
     ap.add_argument("--results", type=Path, default=ROOT / "results" / RIG)
+    ap.add_argument("--leg-gate", type=float, default=LEG_GATE,
+                    help="the controller's leg-frame gate, a chi-square quantile (1.0 = off: Eq. (5.2) alone)")
     a = ap.parse_args(argv)
+    if not 0.0 < a.leg_gate <= 1.0:
+        ap.error(f"--leg-gate must be a quantile in (0, 1], got {a.leg_gate}")
     t_start = time.monotonic()
     timing = {}
     try:
@@ -194,12 +205,12 @@ def main(argv=None) -> int:
             print(f"reproduction with the {name} model: {len(ics)} trials", flush=True)
             t = time.monotonic()
             runs[name] = run_reproduction(trials_root / name, models / f"{name}.npz", ics, extras,
-                                          seed=10_000 + a.seed)
+                                          seed=10_000 + a.seed, leg_gate=a.leg_gate)
             timing[f"trials_{name}_s"] = round(time.monotonic() - t, 1)
         from lfd_nodes.eval.table_assembly_report import evaluate
 
         t = time.monotonic()
-        summary = evaluate(dataset, models, trials_root, a.results, runs=runs)
+        summary = evaluate(dataset, models, trials_root, a.results, runs=runs, leg_gate=a.leg_gate)
         timing["evaluate_s"] = round(time.monotonic() - t, 1)
         timing["total_s"] = round(time.monotonic() - t_start, 1)
         summary["timing"] = timing
