@@ -30,7 +30,13 @@ Table 5.1, steps 1–3, on the demonstrations recorded through the graph:
    N/m against 700–860 for the others) and its reproduction stayed soft
    (trace ratio 1.66). ``N_K = 6`` = two compliant behaviours + four legs,
    the count of the demonstration protocol's phases, as the thesis's 5 was
-   of its own; which component does what is still left to EM.
+   of its own; which component does what is still left to EM. Why 5 cannot
+   keep the two compliant behaviours together (session 6,
+   ``bench/diag_table_components.py`` on ``data/table_assembly/s5``): EM
+   started from them merged ends 3.1 nats per sample below the best
+   5-component fit, because while the leg is carried nothing touches the
+   table and the selected torques vary by 0.001 N·m (sensor noise averaged
+   over a learning period) against 0.33 N·m while the table is pushed.
 4. **Stiffness** (§5.2): per component, WLS of Eq. (5.4) with the
    responsibilities as weights, then the nearest SPSD matrix (Eq. (5.5));
    and the inverse-covariance estimate of §5.3.2. The force in Eq. (5.4) is
