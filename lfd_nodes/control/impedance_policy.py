@@ -83,6 +83,7 @@ estimators and the feature layout in one ``.npz``.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -221,6 +222,7 @@ def frames_for(frames, n_features, leg_pose7=None, n=None, *, axis_body=LEG_AXIS
     return A, b
 
 
+@functools.lru_cache(maxsize=8)
 def leg_gate_d2(quantile):
     """The leg-frame gate's bound: the chi-square quantile with 3 degrees of freedom (d²)."""
     from scipy.stats import chi2
@@ -460,6 +462,11 @@ class ImpedancePolicy:
         self.stiffness_now = np.zeros((3, 3))
         self._engaged = False
         self.reason = "no model step yet"
+
+    @property
+    def engaged(self) -> bool:
+        """A model step has run since the last refusal (the springs act)."""
+        return self._engaged
 
     def _disengage(self, reason):
         self._engaged = False

@@ -140,7 +140,7 @@ def replay_trial(trial: dict, model, limits: PolicyLimits = PolicyLimits()) -> d
         leg, leg_t = (legs[j], int(legs_t[j])) if j >= 0 else (None, None)
         fd[i] = policy.update(t, trial["wrench"][i], trial["x"][i], leg, leg_t)
         h[i] = policy.h
-        gated[i] = 1.0 - policy.h.sum() if policy._engaged else 0.0
+        gated[i] = 1.0 - policy.h.sum() if policy.engaged else 0.0
         diag[i] = np.diag(policy.stiffness_now)
     out = {"h": h, "stiffness_diag": diag, "trace": diag.sum(axis=1), "command": fd, "gated": gated}
     if "command" in trial:
