@@ -135,3 +135,20 @@ def test_reproduction_figure_takes_the_replays_by_bag(tmp_path):
     out = fig_reproductions({"trial_000.mcap": (trial, rep), "trial_001.mcap": (trial, rep)},
                             tmp_path / "reproduction.png", "test")
     assert (tmp_path / "reproduction.png").stat().st_size > 1000 and out is not None
+
+
+def test_report_targets_read_the_one_compliant_component_literally():
+    from lfd_nodes.eval.table_assembly_report import targets
+
+    def summary(n_k, soft, cowners):
+        owners = {0: 0, 1: 1, 2: 2, 3: 4 if n_k == 5 else 5}
+        return {"learning": {"full": {"n_components": n_k, "compliant_components": soft,
+                                      "association": {"owner": owners, "compliant_owners": cowners},
+                                      "recovery": {"trace_ratio_wls": 10.0, "trace_ratio_inv": 5.0}}},
+                "reproduction": {}}
+    six = {r["target"]: r["met"] for r in targets(summary(6, [3, 4], [3, 4]))}
+    one = [t for t in six if t.startswith("EM finds ONE")][0]
+    assert six[one] is False                           # two compliant components: not the thesis's
+    assert six[[t for t in six if t.startswith("EM ties")][0]] is True
+    five = {r["target"]: r["met"] for r in targets(summary(5, [3], [3]))}
+    assert five[one] is True

@@ -208,6 +208,7 @@ def evaluate(dataset_folder, models_dir, trials_root, results_dir, *, runs=None,
         model = load_model(Path(models_dir) / f"{name}.npz")
         summary["learning"][name] = {
             "features": facts["features"], "frames": facts["frames"], "converged": facts["converged"],
+            "n_components": model.n_components,
             "compliant_component": facts["compliant_component"],
             "compliant_components": facts.get("compliant_components", [facts["compliant_component"]]),
             "association": leg_association(data, model, phases, legs),
@@ -255,8 +256,14 @@ def targets(summary) -> list:
     cowners = assoc.get("compliant_owners", [])
     ok = (bool(cowners) and set(cowners) <= set(soft) and len(set(owners.values())) == len(owners) == 4
           and not set(owners.values()) & set(soft))
-    rows.append(("EM finds the compliant behaviour (one component per compliant behaviour: "
-                 f"{len(soft)} here) and one stiff component per leg (not assigned)",
+    n_k = learn.get("n_components")
+    why = ("" if n_k == 5 else "; not 5: with 5, EM merged a leg's screwing into a compliant component "
+           "(learn_table notes, step 3; bench/diag_table_components.py)")
+    rows.append(("EM finds ONE compliant component, with the thesis's 5 components",
+                 f"{n_k} components, {len(soft)} compliant ({soft}){why}",
+                 ok and len(soft) == 1 and n_k == 5))
+    rows.append(("EM ties the compliant phase to compliant components and one stiff component to each leg "
+                 "(not assigned)",
                  f"compliant phase -> components {cowners} (compliant by their WLS traces: {soft}); "
                  f"legs -> {owners}", ok))
     rep = summary["reproduction"].get("full", {}).get("totals", {})
