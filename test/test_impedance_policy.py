@@ -175,3 +175,18 @@ def test_a_model_without_a_leg_frame_is_never_gated(trained):
     assert not gated.any() and h.sum() == pytest.approx(1.0)
     with pytest.raises(Exception, match="no leg frame"):
         model.leg_frame_d2(data.x[i:i + 1], data.leg[i:i + 1])
+
+
+def test_load_model_knows_the_impedance_kind_in_a_fresh_interpreter(trained, tmp_path):
+    # load_model imports the modules that register model kinds; ImpedanceModel lives beside its
+    # policy, so a script that only imports model_io once got "unknown model kind"
+    import subprocess
+    import sys
+
+    model, *_ = trained
+    path = save_model(tmp_path / "m.npz", model)
+    code = ("from lfd_nodes.learning.model_io import load_model; "
+            f"print(type(load_model({str(path)!r})).__name__)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "ImpedanceModel"

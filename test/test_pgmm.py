@@ -207,3 +207,22 @@ def test_errors_and_round_trip_arrays(tmp_path):
     arrays["means"] = arrays["means"][:1]
     with pytest.raises(LearningError, match="inconsistent"):
         ParametricGMM._from_arrays(params, arrays)
+
+
+def test_a_model_file_with_a_broken_covariance_or_weights_is_refused(tmp_path):
+    from lfd_nodes.learning.errors import ModelFileError
+
+    rng = np.random.default_rng(7)
+    X, A, b, _ = _two_frame_demos(rng, n_demos=3, n_steps=40)
+    model = ParametricGMM(n_components=2, random_state=0).fit(X, A, b)
+    path = save_model(tmp_path / "ok.npz", model)
+    assert isinstance(load_model(path), ParametricGMM)
+    bad = ParametricGMM(n_components=2, random_state=0).fit(X, A, b)
+    bad.covars_ = bad.covars_.copy()
+    bad.covars_[1, 1] = -np.eye(bad.covars_.shape[-1])           # not positive definite
+    with pytest.raises(ModelFileError, match="frame 1 are invalid"):
+        load_model(save_model(tmp_path / "cov.npz", bad))
+    bad = ParametricGMM(n_components=2, random_state=0).fit(X, A, b)
+    bad.weights_ = np.array([0.9, 0.9])
+    with pytest.raises(ModelFileError, match="sum to 1"):
+        load_model(save_model(tmp_path / "w.npz", bad))

@@ -44,7 +44,9 @@ MODEL_KINDS: dict[str, type] = {}
 
 # Modules whose import registers estimator kinds; imported lazily by load_model
 # so that this module never imports an estimator (no import cycles).
-_ESTIMATOR_MODULES = ("gmm", "hmm", "phmm", "pgmm", "gmr", "lwr", "stiffness")
+_ESTIMATOR_MODULES = ("gmm", "hmm", "phmm", "pgmm", "gmr", "lwr", "stiffness",
+                      # model kinds defined beside the policy that runs them
+                      "lfd_nodes.control.impedance_policy")
 
 
 def register_model(cls=None, *, kind: str | None = None):
@@ -69,7 +71,7 @@ def register_model(cls=None, *, kind: str | None = None):
 
 def _import_estimators() -> None:
     for mod in _ESTIMATOR_MODULES:
-        name = f"{__package__}.{mod}"
+        name = mod if "." in mod else f"{__package__}.{mod}"
         try:
             importlib.import_module(name)
         except ModuleNotFoundError as exc:

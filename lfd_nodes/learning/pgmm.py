@@ -523,6 +523,10 @@ class ParametricGMM:
             raise ModelFileError(
                 f"ParametricGMM arrays have inconsistent shapes: weights {weights.shape}, "
                 f"means {means.shape}, covars {covars.shape} for {k} components")
+        for j in range(covars.shape[1]):    # every frame's covariances positive definite
+            cholesky_covars(covars[:, j], hint=f"the stored covariances of frame {j} are invalid")
+        if np.any(weights < 0) or not np.isclose(weights.sum(), 1.0, atol=1e-6):
+            raise ModelFileError(f"ParametricGMM weights must be >= 0 and sum to 1, got {weights.tolist()}")
         model.weights_, model.means_, model.covars_ = weights, means, covars
         model.converged_ = params["converged"]
         model.n_iter_ = params["n_iter"]
