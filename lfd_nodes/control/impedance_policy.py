@@ -95,10 +95,12 @@ from lfd_nodes.learning.model_io import load_model, register_model
 from lfd_nodes.learning.pgmm import ParametricGMM
 
 __all__ = ["FRAMES", "ImpedanceModel", "ImpedancePolicy", "PolicyLimits", "frames_for",
-           "swing_rotation", "quat_to_matrix", "model_columns", "leg_gate_d2"]
+           "swing_rotation", "quat_to_matrix", "model_columns", "leg_gate_d2", "DEFAULT_LEG_GATE"]
 
 #: Candidate frame names a model may use, in the order they enter the PGMM.
 FRAMES = ("robot", "leg")
+#: The leg-frame gate's default chi-square quantile (module notes; 1.0 = off).
+DEFAULT_LEG_GATE = 0.999
 #: The leg's symmetry axis in its own body frame, and the direction it has
 #: in base axes when the leg stands upright in its thread (the reference of
 #: the swing rotation). CHOICE, matching a leg modelled along its body z;
@@ -327,7 +329,7 @@ class ImpedanceModel:
         prec = np.linalg.inv(self.pgmm.covars_[:, j, :3, :3])                         # (K, 3, 3)
         return np.einsum("nki,kij,nkj->nk", d, prec, d)
 
-    def influences(self, positions, wrench, leg_pose7=None, *, leg_gate=0.999):
+    def influences(self, positions, wrench, leg_pose7=None, *, leg_gate=DEFAULT_LEG_GATE):
         """The influences the springs use: Eq. (5.2) with the leg-frame gate (module notes).
 
         Returns
@@ -386,7 +388,7 @@ class PolicyLimits:
     force_limit: float = 60.0
     stiffness_limit: float = 3000.0
     stale_s: float = 0.2
-    leg_gate: float = 0.999
+    leg_gate: float = DEFAULT_LEG_GATE
 
     def __post_init__(self):
         for key in ("force_limit", "stiffness_limit", "stale_s"):

@@ -12,13 +12,13 @@ __all__ = ["build_policy"]
 
 
 def build_policy(mode: str, model, *, control_rate_hz: float, velocity_limits, min_transition: float,
-                 seed: int = 0, forward: str | None = None, leg_gate: float = 0.999):
+                 seed: int = 0, forward: str | None = None, leg_gate: float | None = None):
     """The policy of ``mode`` (``reset()``, ``update(...)``) on the 6-DoF arm.
 
     ``model``: the model file (ignored by ``rules`` and ``random``); ``forward``
     overrides a ``gmra_position`` model's header ``gmra.forward_inputs`` (None:
     the header's, as the node does); ``leg_gate`` is the ``impedance`` mode's
-    leg-frame gate (:class:`lfd_nodes.control.impedance_policy.PolicyLimits`).
+    leg-frame gate (:class:`lfd_nodes.control.impedance_policy.PolicyLimits`; None: its default).
     """
     common = dict(control_rate_hz=control_rate_hz, velocity_limits=velocity_limits, joint_names=ARM_JOINTS)
     if mode == "rules":
@@ -40,8 +40,8 @@ def build_policy(mode: str, model, *, control_rate_hz: float, velocity_limits, m
     if mode == "impedance":  # the table rig: virtual springs on a PGMM (nodes/controller_impedance.py)
         from lfd_nodes.control.impedance_policy import ImpedancePolicy, PolicyLimits
 
-        return ImpedancePolicy.from_file(model, control_rate_hz=control_rate_hz,
-                                         limits=PolicyLimits(leg_gate=leg_gate))
+        limits = PolicyLimits() if leg_gate is None else PolicyLimits(leg_gate=leg_gate)
+        return ImpedancePolicy.from_file(model, control_rate_hz=control_rate_hz, limits=limits)
     from lfd_nodes.control.gmra_policy import GMRaPolicy
 
     return GMRaPolicy.from_file(model, min_transition=min_transition, **common)

@@ -36,7 +36,7 @@ import sys
 import time
 from pathlib import Path
 
-from lfd_nodes.control.impedance_policy import PolicyLimits
+from lfd_nodes.control.impedance_policy import DEFAULT_LEG_GATE as LEG_GATE
 from lfd_nodes.launch import ROOT, LaunchError, NodeSpec, load_config
 
 RIG = "table_assembly"
@@ -44,7 +44,6 @@ DEMOS = 16                  # §5.3.1: "sixteen demonstrations (four ... for eac
 TRIALS = 3
 DEMO_CAP_S = 45.0           # s of sim time per demonstration (a demonstration takes ~20 s)
 TRIAL_CAP_S = 40.0          # s of sim time per trial
-LEG_GATE = PolicyLimits().leg_gate   # the controller's leg-frame gate (impedance_policy notes)
 PROFILES = ("steady", "quick", "hesitant")
 UNSEEN = ("centre", "tilted")
 TRIAL_TOPICS = ["joint_states", "ft_sensor/compensated", "robot/wrench_command", "partner/wrench",

@@ -58,6 +58,7 @@ from sensor_msgs.msg import JointState
 
 from lfd_nodes import topics
 from lfd_nodes.control.gmra_policy import InputValidator, Watchdog
+from lfd_nodes.control.impedance_policy import DEFAULT_LEG_GATE
 from lfd_nodes.control.modes import build_policy
 from lfd_nodes.nodes import qos
 from lfd_nodes.nodes.runtime import (ExactStampSync, NodeLoop, ns_to_stamp, run_node, stamp_to_ns,
@@ -83,7 +84,7 @@ class ControllerConfig:
     use_sim_time: bool
     seed: int = 0
     wait_for_subscribers: int = 0
-    leg_gate: float = 0.999
+    leg_gate: float = DEFAULT_LEG_GATE
 
 
 def validate_config(c: ControllerConfig) -> ControllerConfig:
@@ -133,7 +134,7 @@ class ControllerNode(Node):
         p("control_rate_hz", 1000.0, d(description="rate of the input samples"))
         p("input_frame", topics.FRAME_FT_BASE_ALIGNED, d(description="frame_id the input wrench must carry"))
         p("min_transition", 1e-4, d(description="HMM: floor on transition probabilities (recovery, §4.3.3.2)"))
-        p("leg_gate", 0.999, d(description="mode impedance: chi-square quantile of the leg-frame gate "
+        p("leg_gate", DEFAULT_LEG_GATE, d(description="mode impedance: chi-square quantile of the leg-frame gate "
                                            "(a component acts only where its leg-frame Gaussian covers the "
                                            "end effector; 1.0 = off, Eq. (5.2) alone)"))
         p("seed", 0, d(description="mode random: seed before the first episode notice (then the episode's seed)"))
