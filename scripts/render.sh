@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# Turn a ball-in-box trial (or demonstration) bag into a video a person can watch.
+# Turn a trial or demonstration bag of any rig (ball_in_box, pouring, table_assembly) into a video.
 #   scripts/render.sh <bag.mcap> [--out FILE] [--fps 25]
-# Replays the recorded joint states and ball position into the MuJoCo model
+# Replays the recorded joints and task objects (ball, leg) into the rig's MuJoCo model
 # off-screen (MUJOCO_GL=egl, falling back to osmesa) and writes an MP4
 # (imageio-ffmpeg), else a GIF (imageio), else PNG frames; prints which.
 set -euo pipefail

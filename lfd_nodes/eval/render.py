@@ -1,9 +1,11 @@
-"""Off-screen pictures and videos of ball-in-box trials (MuJoCo ``Renderer``).
+"""Off-screen pictures and videos of trials and demonstrations (MuJoCo ``Renderer``).
 
 ``python -m lfd_nodes.eval.render BAG [--out FILE] [--fps 25]`` (what
-``scripts/render.sh`` runs): replays a trial bag's recorded joint states and
-the ball's recorded world position (``task/ball``) into the rig's MuJoCo
-model, frame by frame, and writes an MP4 through imageio-ffmpeg when it is
+``scripts/render.sh`` runs): replays a bag's recorded joint states and the
+task objects' recorded places (ball-in-box: the ball, ``task/ball``; table
+assembly: the leg being assembled, ``task/leg``; pouring: the arm carries the
+bottle, the content is not drawn) into the rig's MuJoCo model, reset with the
+bag's initial condition (``lfd_demo`` metadata), frame by frame, and writes an MP4 through imageio-ffmpeg when it is
 installed, else an animated GIF through imageio, else numbered PNG frames
 (matplotlib). The container's compliant mount is not recorded and is drawn
 undeflected (its deflection is below a millimetre).
@@ -42,36 +44,81 @@ def choose_gl() -> str:
     raise RuntimeError("no MuJoCo off-screen GL back-end works here (tried MUJOCO_GL=egl and osmesa)")
 
 
-class SceneRenderer:
-    """The rig's model with a camera on the container."""
+#: Per rig: the body the camera looks at, the camera (distance m, azimuth deg, elevation deg),
+#: and the recorded task topics that place the free bodies: topic -> (message kind, joint name;
+#: ``{leg}`` is the trial's leg from its initial condition). Everything else follows from the
+#: recorded joints (the table and the bottle ride on the arm).
+RIG_VIEWS = {
+    "ball_in_box": {"look_at": "container", "camera": (0.9, 135.0, -35.0),
+                    "objects": {"/task/ball": ("point", "ball_joint")}},
+    "table_assembly": {"look_at": "table", "camera": (2.2, 150.0, -25.0),
+                       "objects": {"/task/leg": ("pose", "leg_{leg}_free")}},
+    "pouring": {"look_at": "bottle", "camera": (1.5, 135.0, -20.0), "objects": {}},
+}
+DEFAULT_INITIAL = {"ball_in_box": {"position": 1}, "table_assembly": {"leg": 0}, "pouring": {}}
 
-    def __init__(self, width: int = 640, height: int = 480):
+
+class SceneRenderer:
+    """A rig's MuJoCo model with a free camera on its task object (:data:`RIG_VIEWS`)."""
+
+    def __init__(self, width: int = 640, height: int = 480, *, rig: str = "ball_in_box",
+                 initial_condition: dict | None = None):
+        if rig not in RIG_VIEWS:
+            raise ValueError(f"no view for rig {rig!r} (rigs: {sorted(RIG_VIEWS)})")
         choose_gl()
         import mujoco
 
         from lfd_nodes.sim import make_rig
 
         self._mj = mujoco
-        self.rig = make_rig("ball_in_box")
-        self.rig.reset({"position": 1}, 0)
+        self.rig_name = rig
+        self.view = RIG_VIEWS[rig]
+        self.initial_condition = dict(initial_condition or DEFAULT_INITIAL[rig])
+        rig_params = {}
+        if rig == "table_assembly":
+            # the recorded (resolved) initial condition carries the arm's derived start joints "q",
+            # which the table rig computes itself and does not take; the frames set the joints anyway
+            self.initial_condition.pop("q", None)
+        if rig == "pouring":
+            # the pouring jobs record the bottle (a rig parameter, not an initial condition) with it
+            bottle = self.initial_condition.pop("bottle", "1l")
+            rig_params = {} if bottle == "1l" else {"bottle": bottle}
+        self.rig = make_rig(rig, **rig_params)
+        self.rig.reset(self.initial_condition, 0)
         self.model, self.data = self.rig.model, self.rig.data
         self.renderer = mujoco.Renderer(self.model, height, width)
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
         mujoco.mj_forward(self.model, self.data)
-        self.camera.lookat[:] = self.data.xpos[self.model.body("container").id]
-        self.camera.distance, self.camera.azimuth, self.camera.elevation = 0.9, 135.0, -35.0
-        j = self.model.joint("ball_joint")
-        self._ball_adr = int(j.qposadr[0])
+        self._look_at = int(self.model.body(self.view["look_at"]).id)
+        self.camera.lookat[:] = self.data.xpos[self._look_at]
+        self.camera.distance, self.camera.azimuth, self.camera.elevation = self.view["camera"]
         self._arm_adr = [int(self.model.joint(n).qposadr[0]) for n in self.rig.joint_names]
+        leg = self.initial_condition.get("leg", 0)
+        self._objects = {topic: (kind, int(self.model.joint(joint.format(leg=leg)).qposadr[0]))
+                         for topic, (kind, joint) in self.view["objects"].items()}
 
-    def frame(self, q=None, ball_world=None) -> np.ndarray:
+    def frame(self, q=None, ball_world=None, objects=None) -> np.ndarray:
+        """One picture: arm joints ``q`` (the rig's joint order), and the free bodies at their
+        recorded places: ``objects`` {topic: point (3,) or pose (7,) ``[x, y, z, qx, qy, qz, qw]``}
+        (``ball_world`` is ``objects={"/task/ball": ball_world}``)."""
         d = self.data
         if q is not None:
             d.qpos[self._arm_adr] = q
+        objects = dict(objects or {})
         if ball_world is not None:
-            d.qpos[self._ball_adr:self._ball_adr + 3] = ball_world
+            objects["/task/ball"] = ball_world
+        for topic, value in objects.items():
+            if topic not in self._objects:
+                continue
+            kind, adr = self._objects[topic]
+            v = np.asarray(value, dtype=float)
+            if kind == "point":
+                d.qpos[adr:adr + 3] = v
+            else:                                   # free joint: position, then w x y z
+                d.qpos[adr:adr + 7] = [*v[:3], v[6], *v[3:6]]
         self._mj.mj_forward(self.model, d)
+        self.camera.lookat[:] = d.xpos[self._look_at]      # follow the task object (the table moves)
         self.renderer.update_scene(d, self.camera)
         return self.renderer.render().copy()
 
@@ -97,29 +144,52 @@ def _write_png(path, img):
 
 
 def bag_frames(bag_path, fps: float = 25.0):
-    """(times, q per frame, ball world position per frame) from a trial bag."""
+    """Per frame of a trial or demonstration bag, at ``fps``: ``(times s, q (F, J), objects
+    {topic: (F, 3 or 7)}, rig, initial condition)``. The rig and the initial condition come from
+    the bag's ``lfd_demo`` metadata (a bag without it is taken for ball-in-box, the first rig)."""
+    import json
+
     from lfd_nodes.bag.reader import open_bag, read_joint_states
 
+    bag = open_bag(bag_path)
+    meta = bag.metadata.get("lfd_demo", {})
+    rig = meta.get("rig", "ball_in_box")
+    if rig not in RIG_VIEWS:
+        raise ValueError(f"{bag_path}: rig {rig!r} has no view to render (rigs: {sorted(RIG_VIEWS)})")
+    try:
+        ic = json.loads(meta["initial_condition"]) if meta.get("initial_condition") else None
+    except ValueError:
+        raise ValueError(f"{bag_path}: its initial_condition metadata is not JSON") from None
     stamps, names, pos, _, _ = read_joint_states(bag_path, "/joint_states")
-    ball_t, ball = [], []
-    for m in open_bag(bag_path).decoded(["/task/ball"]):
-        ball_t.append(m.log_time_ns)
-        ball.append((m.data.point.x, m.data.point.y, m.data.point.z))
-    if not ball:
-        raise ValueError(f"{bag_path}: no /task/ball messages: cannot place the ball")
-    ball_t, ball = np.asarray(ball_t), np.asarray(ball)
+    if len(stamps) < 2:
+        raise ValueError(f"{bag_path}: fewer than two /joint_states messages: nothing to render")
     t = np.arange(stamps[0], stamps[-1], int(1e9 / fps))
     iq = np.clip(np.searchsorted(stamps, t), 0, len(stamps) - 1)
-    ib = np.clip(np.searchsorted(ball_t, t), 0, len(ball_t) - 1)
-    return (t - t[0]) * 1e-9, pos[iq], ball[ib]
+    objects = {}
+    for topic, (kind, _) in RIG_VIEWS[rig]["objects"].items():
+        if topic.lstrip("/") not in {c.lstrip("/") for c in bag.topics}:
+            raise ValueError(f"{bag_path}: no {topic} messages: cannot place the {rig} task object")
+        ts, vals = [], []
+        for m in bag.decoded([topic]):
+            ts.append(m.log_time_ns)
+            if kind == "point":
+                vals.append((m.data.point.x, m.data.point.y, m.data.point.z))
+            else:
+                p, o = m.data.pose.position, m.data.pose.orientation
+                vals.append((p.x, p.y, p.z, o.x, o.y, o.z, o.w))
+        if not ts:
+            raise ValueError(f"{bag_path}: no {topic} messages: cannot place the {rig} task object")
+        i = np.clip(np.searchsorted(np.asarray(ts), t), 0, len(ts) - 1)
+        objects[topic] = np.asarray(vals)[i]
+    return (t - t[0]) * 1e-9, pos[iq], objects, rig, ic
 
 
 def render_bag(bag_path, out=None, *, fps: float = 25.0, width: int = 480, height: int = 360) -> tuple[Path, str]:
     """Render a trial bag; returns (written path, format: "mp4" | "gif" | "png-frames")."""
     bag_path = Path(bag_path)
-    times, qs, balls = bag_frames(bag_path, fps)
-    r = SceneRenderer(width, height)
-    frames = [r.frame(q, b) for q, b in zip(qs, balls)]
+    times, qs, objects, rig, ic = bag_frames(bag_path, fps)
+    r = SceneRenderer(width, height, rig=rig, initial_condition=ic)
+    frames = [r.frame(q, objects={k: v[i] for k, v in objects.items()}) for i, q in enumerate(qs)]
     try:
         import imageio.v2 as imageio
     except ImportError:
@@ -143,13 +213,20 @@ def render_bag(bag_path, out=None, *, fps: float = 25.0, width: int = 480, heigh
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description="Render a ball-in-box trial bag to a video (off-screen MuJoCo).")
+    ap = argparse.ArgumentParser(description="Render a trial or demonstration bag (any rig) to a video "
+                                             "(off-screen MuJoCo).")
     ap.add_argument("bag", type=Path)
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--fps", type=float, default=25.0)
     a = ap.parse_args(argv)
     backend = choose_gl()
-    path, fmt = render_bag(a.bag, a.out, fps=a.fps)
+    from lfd_nodes.bag.errors import BagError
+
+    try:
+        path, fmt = render_bag(a.bag, a.out, fps=a.fps)
+    except (ValueError, BagError) as e:  # the message names the bag and what is wrong or missing
+        print(f"render: {e}", file=sys.stderr)
+        return 1
     print(f"rendered {a.bag} -> {path} ({fmt}, MUJOCO_GL={backend})")
     return 0
 
