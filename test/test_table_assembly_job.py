@@ -152,3 +152,11 @@ def test_report_targets_read_the_one_compliant_component_literally():
     assert six[[t for t in six if t.startswith("EM ties")][0]] is True
     five = {r["target"]: r["met"] for r in targets(summary(5, [3], [3]))}
     assert five[one] is True
+
+
+def test_unseen_scene_figure_needs_an_unseen_trial(tmp_path):
+    from lfd_nodes.eval.table_assembly_report import fig_unseen_scene
+
+    trial = {"scenario": "assemble", "path": str(tmp_path / "trial_000.mcap")}
+    assert fig_unseen_scene({"full": {"_replays": {"trial_000.mcap": (trial, {})}}}, tmp_path / "u.png") is None
+    assert fig_unseen_scene({}, tmp_path / "u.png") is None

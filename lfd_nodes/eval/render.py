@@ -133,6 +133,28 @@ def scene_picture(path, initial_condition=None) -> Path:
     return Path(path)
 
 
+def snapshots(items, path, *, width: int = 480, height: int = 360) -> Path:
+    """One PNG of pictures side by side: ``items`` = [(bag, seconds from its start, title), ...]."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(items), figsize=(4.2 * len(items), 3.4), squeeze=False)
+    for ax, (bag, at_s, title) in zip(axes[0], items):
+        times, qs, objects, rig, ic = bag_frames(bag, fps=25.0)
+        i = int(np.clip(np.searchsorted(times, float(at_s)), 0, len(times) - 1))
+        r = SceneRenderer(width, height, rig=rig, initial_condition=ic)
+        ax.imshow(r.frame(qs[i], objects={k: v[i] for k, v in objects.items()}))
+        ax.set_title(f"{title} (t = {times[i]:.1f} s)", fontsize=9)
+        ax.axis("off")
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return Path(path)
+
+
 def _write_png(path, img):
     import matplotlib
 

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from lfd_nodes.eval.plots import _save
-from lfd_nodes.eval.table_assembly import (BEFORE_CAPTURE_S, demo_phases, evaluate_model_trials, leg_association,
-                                           read_trial, recovery, teacher_truth)
+from lfd_nodes.eval.table_assembly import (BEFORE_CAPTURE_S, PUSH_FZ, demo_phases, evaluate_model_trials,
+                                           leg_association, read_trial, recovery, teacher_truth)
 
 import matplotlib.pyplot as plt  # noqa: E402  (plots set the Agg backend)
 
@@ -176,6 +176,35 @@ def fig_unseen(per_model, path):
     return _save(fig, path)
 
 
+def fig_unseen_scene(per_model, path):
+    """Fig. 5.7's pictures: the full model's first centre and first tilted trial, rendered off-screen
+    (:func:`lfd_nodes.eval.render.snapshots`, in a child process: the GL back-end must be chosen
+    before MuJoCo is imported) in the middle of the time person 1 pushes the leg. Returns the path,
+    or None with the reason printed when no GL back-end works here."""
+    import subprocess
+    import sys
+
+    items = []
+    for scenario in ("centre", "tilted"):
+        for bag, (trial, rep) in per_model.get("full", {}).get("_replays", {}).items():
+            if trial["scenario"] != scenario or "partner" not in trial:
+                continue
+            pushing = (trial.get("partner_frame") == "leg") & (trial["partner"][:, 2] < PUSH_FZ)
+            if pushing.any():
+                k = np.flatnonzero(pushing)
+                at = (trial["t_ns"][k[len(k) // 2]] - trial["t_ns"][0]) * 1e-9
+                items.append((str(trial["path"]), float(at), f"{scenario}: {bag}"))
+                break
+    if not items:
+        return None
+    code = f"from lfd_nodes.eval.render import snapshots; snapshots({items!r}, {str(path)!r})"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    if out.returncode != 0:
+        print(f"unseen-situation pictures not rendered: {out.stderr.strip().splitlines()[-1:]}")
+        return None
+    return Path(path)
+
+
 def _fmt(v, d=2):
     return "n/a" if v is None else (f"{v:.{d}f}" if isinstance(v, float) else str(v))
 
@@ -238,6 +267,9 @@ def evaluate(dataset_folder, models_dir, trials_root, results_dir, *, runs=None,
         if by_leg:
             trial, rep = next(iter(by_leg.values()))
             figures["axes"] = fig_axes(trial, rep, figs / "stiffness_axes.png")
+        scene = fig_unseen_scene(per_model, figs / "unseen_scene.png")
+        if scene is not None:
+            figures["unseen_scene"] = scene
     if per_model:
         figures["unseen"] = fig_unseen(per_model, figs / "unseen.png")
     summary["figures"] = {k: str(Path(v).relative_to(results_dir)) for k, v in figures.items()}
@@ -352,7 +384,9 @@ def write_report(summary, path) -> Path:
                      f"{_replay_ok(m)} | {_fmt(m.get('leg_range_m'), 2)} |")
         L.append("")
     for key, cap in (("reproduction", "influences and stiffness in reproduction (Fig. 5.5)"),
-                     ("axes", "stiffness per axis (Fig. 5.6)"), ("unseen", "unseen situations (Fig. 5.7)")):
+                     ("axes", "stiffness per axis (Fig. 5.6)"), ("unseen", "unseen situations (Fig. 5.7)"),
+                     ("unseen_scene", "the unseen situations, rendered from the full model's trial bags "
+                                      "(`scripts/render.sh` makes the whole video)")):
         if key in summary["figures"]:
             L += [f"![{cap}]({summary['figures'][key]})", ""]
     if summary.get("runs"):
