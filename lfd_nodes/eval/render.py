@@ -65,6 +65,10 @@ class SceneRenderer:
                  initial_condition: dict | None = None):
         if rig not in RIG_VIEWS:
             raise ValueError(f"no view for rig {rig!r} (rigs: {sorted(RIG_VIEWS)})")
+        if "mujoco" in sys.modules and not os.environ.get("MUJOCO_GL"):
+            # MuJoCo fixes its GL back-end at import: without one chosen it would abort this process
+            raise RuntimeError("MuJoCo was imported before an off-screen GL back-end was chosen: render in "
+                               "a process of its own (scripts/render.sh, or MUJOCO_GL=egl set before the import)")
         choose_gl()
         import mujoco
 
