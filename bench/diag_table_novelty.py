@@ -33,8 +33,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from lfd_nodes.control.impedance_policy import PolicyLimits, leg_gate_d2, model_columns  # noqa: E402
-from lfd_nodes.eval.table_assembly import PUSH_FZ, read_trial  # noqa: E402
+from lfd_nodes.control.impedance_policy import DEFAULT_LEG_GATE, leg_gate_d2, model_columns  # noqa: E402
+from lfd_nodes.eval.table_assembly import leg_pushed, read_trial  # noqa: E402
 from lfd_nodes.jobs.learn_table import DEFAULT_RATE_HZ, load_table_dataset  # noqa: E402
 from lfd_nodes.learning.model_io import load_model  # noqa: E402
 
@@ -64,7 +64,7 @@ def thresholds(model, dataset, percentile=99.9):
 def trial_window(trial, idx):
     if trial["scenario"] == "assemble":
         return (trial["thread"][idx] >= 0) & (trial["turns"][idx] < 2.9)
-    return (trial["partner_frame"][idx] == "leg") & (trial["partner"][idx, 2] < PUSH_FZ)
+    return leg_pushed(trial)[idx]
 
 
 def main(argv=None) -> int:
@@ -73,7 +73,7 @@ def main(argv=None) -> int:
     ap.add_argument("dataset", type=Path)
     ap.add_argument("trials", type=Path)
     ap.add_argument("--percentile", type=float, default=99.9)
-    ap.add_argument("--leg-gate", type=float, default=PolicyLimits().leg_gate)
+    ap.add_argument("--leg-gate", type=float, default=DEFAULT_LEG_GATE)
     a = ap.parse_args(argv)
     model = load_model(a.model)
     thr = thresholds(model, a.dataset, a.percentile)
@@ -89,7 +89,8 @@ def main(argv=None) -> int:
         leg = tr["leg"][j] if len(tr["leg_t"]) else None
         X = model_columns(tr["x"][idx], tr["wrench"][idx], model.selected)
         A, b = model.frames_for(leg if "leg" in model.frames else None, n=len(idx))
-        top = model.pgmm.predict_proba(X, A, b).argmax(axis=1)
+        h52 = model.pgmm.predict_proba(X, A, b)
+        top = h52.argmax(axis=1)
         d2 = product_d2(model, X, leg)[np.arange(len(idx)), top]
         win = trial_window(tr, idx)
         if not win.any():
@@ -99,7 +100,6 @@ def main(argv=None) -> int:
         line = (f"{bag.name} {tr['scenario']:8s} within the threshold {np.mean(ratio <= 1.0):.3f} of the window, "
                 f"median d²/threshold {np.median(ratio):.2f}")
         if "leg" in model.frames:
-            h52 = model.pgmm.predict_proba(X, A, b)
             dl = model.leg_frame_d2(tr["x"][idx], leg)
             gated = (h52 * (dl > leg_gate_d2(a.leg_gate))).sum(axis=1)
             wl = dl[np.arange(len(idx)), top][win]

@@ -92,7 +92,7 @@ import numpy as np
 from lfd_nodes.bag.dataset import WRENCH_NAMES
 from lfd_nodes.learning.errors import LearningError, ModelFileError
 from lfd_nodes.learning.model_io import load_model, register_model
-from lfd_nodes.learning.pgmm import ParametricGMM
+from lfd_nodes.learning.pgmm import ParametricGMM, project_to_frames
 
 __all__ = ["FRAMES", "ImpedanceModel", "ImpedancePolicy", "PolicyLimits", "frames_for",
            "swing_rotation", "quat_to_matrix", "model_columns", "leg_gate_d2", "DEFAULT_LEG_GATE"]
@@ -308,10 +308,22 @@ class ImpedanceModel:
         h : ndarray, shape (N, K)
         mu_x : ndarray, shape (N, K, 3)
         """
+        h, mu, _, _ = self._eq52(positions, wrench, leg_pose7)
+        return h, mu
+
+    def _eq52(self, positions, wrench, leg_pose7):
+        """Eq. (5.2)'s ``h``, the centres ``mu^x``, and the datapoints and frames they came from."""
         X = model_columns(positions, wrench, self.selected)
         A, b = self.frames_for(leg_pose7, n=X.shape[0])
         means, _ = self.pgmm.product(A, b)
-        return self.pgmm.predict_proba(X, A, b), means[..., :3]
+        return self.pgmm.predict_proba(X, A, b), means[..., :3], X, (A, b)
+
+    def _leg_frame_d2(self, X, frames):
+        j = self.frames.index("leg")
+        xl = project_to_frames(X, *frames)[:, j, :3]                # x^(L) = A_L^-1 (x - b_L)
+        d = xl[:, None, :] - self.pgmm.means_[None, :, j, :3]         # (N, K, 3)
+        prec = np.linalg.inv(self.pgmm.covars_[:, j, :3, :3])         # (K, 3, 3)
+        return np.einsum("nki,kij,nkj->nk", d, prec, d)
 
     def leg_frame_d2(self, positions, leg_pose7):
         """Mahalanobis distance² of ``x`` to each component's leg-frame position block, (N, K).
@@ -322,12 +334,8 @@ class ImpedanceModel:
         if "leg" not in self.frames:
             raise LearningError("the model has no leg frame")
         x = np.atleast_2d(np.asarray(positions, dtype=float))
-        A, b = self.frames_for(leg_pose7, n=x.shape[0])
-        j = self.frames.index("leg")
-        xl = np.linalg.solve(A[:, j, :3, :3], (x - b[:, j, :3])[..., None])[..., 0]   # (N, 3)
-        d = xl[:, None, :] - self.pgmm.means_[None, :, j, :3]                         # (N, K, 3)
-        prec = np.linalg.inv(self.pgmm.covars_[:, j, :3, :3])                         # (K, 3, 3)
-        return np.einsum("nki,kij,nkj->nk", d, prec, d)
+        X = model_columns(x, np.zeros((x.shape[0], 6)), self.selected)   # the wrench does not enter
+        return self._leg_frame_d2(X, self.frames_for(leg_pose7, n=x.shape[0]))
 
     def influences(self, positions, wrench, leg_pose7=None, *, leg_gate=DEFAULT_LEG_GATE):
         """The influences the springs use: Eq. (5.2) with the leg-frame gate (module notes).
@@ -339,10 +347,10 @@ class ImpedanceModel:
         mu_x : ndarray, shape (N, K, 3)
         gated : ndarray of bool, shape (N, K)
         """
-        h, mu = self.responsibilities(positions, wrench, leg_pose7)
+        h, mu, X, frames = self._eq52(positions, wrench, leg_pose7)
         gated = np.zeros(h.shape, dtype=bool)
         if "leg" in self.frames and leg_gate < 1.0:
-            gated = self.leg_frame_d2(positions, leg_pose7) > leg_gate_d2(leg_gate)
+            gated = self._leg_frame_d2(X, frames) > leg_gate_d2(leg_gate)
             h = np.where(gated, 0.0, h)
         return h, mu, gated
 

@@ -83,10 +83,9 @@ class SceneRenderer:
             # the recorded (resolved) initial condition carries the arm's derived start joints "q",
             # which the table rig computes itself and does not take; the frames set the joints anyway
             self.initial_condition.pop("q", None)
-        if rig == "pouring":
-            # the pouring jobs record the bottle (a rig parameter, not an initial condition) with it
-            bottle = self.initial_condition.pop("bottle", "1l")
-            rig_params = {} if bottle == "1l" else {"bottle": bottle}
+        if rig == "pouring" and "bottle" in self.initial_condition:
+            # the pouring rig records its bottle (a rig parameter, not an initial condition) with it
+            rig_params = {"bottle": self.initial_condition.pop("bottle")}
         self.rig = make_rig(rig, **rig_params)
         self.rig.reset(self.initial_condition, 0)
         self.model, self.data = self.rig.model, self.rig.data
@@ -102,17 +101,13 @@ class SceneRenderer:
         self._objects = {topic: (kind, int(self.model.joint(joint.format(leg=leg)).qposadr[0]))
                          for topic, (kind, joint) in self.view["objects"].items()}
 
-    def frame(self, q=None, ball_world=None, objects=None) -> np.ndarray:
+    def frame(self, q=None, objects=None) -> np.ndarray:
         """One picture: arm joints ``q`` (the rig's joint order), and the free bodies at their
-        recorded places: ``objects`` {topic: point (3,) or pose (7,) ``[x, y, z, qx, qy, qz, qw]``}
-        (``ball_world`` is ``objects={"/task/ball": ball_world}``)."""
+        recorded places: ``objects`` {topic: point (3,) or pose (7,) ``[x, y, z, qx, qy, qz, qw]``}."""
         d = self.data
         if q is not None:
             d.qpos[self._arm_adr] = q
-        objects = dict(objects or {})
-        if ball_world is not None:
-            objects["/task/ball"] = ball_world
-        for topic, value in objects.items():
+        for topic, value in (objects or {}).items():
             if topic not in self._objects:
                 continue
             kind, adr = self._objects[topic]

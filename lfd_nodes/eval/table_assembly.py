@@ -203,6 +203,14 @@ def model_levels(model) -> dict:
             "trace_stiff": stiff, "level": level}
 
 
+def leg_pushed(trial: dict) -> np.ndarray:
+    """Per joint-state tick: person 1's hand on the leg, pushing it down (``partner/wrench`` frame
+    ``leg``, Fz below :data:`PUSH_FZ`); all False for a trial without the partner's wrench."""
+    if "partner" not in trial:
+        return np.zeros(len(trial["t_ns"]), bool)
+    return (trial.get("partner_frame") == "leg") & (trial["partner"][:, 2] < PUSH_FZ)
+
+
 def trial_metrics(trial: dict, replay: dict, levels: dict, scenario: str) -> dict:
     """Numbers of one trial (module notes)."""
     trace = replay["trace"]
@@ -235,9 +243,7 @@ def trial_metrics(trial: dict, replay: dict, levels: dict, scenario: str) -> dic
         out["ratio"] = out["trace_stiff_phase"] / max(out["trace_compliant_phase"], 1e-9)
     else:
         out["ratio"] = None
-    pushing = np.zeros(len(trace), bool)
-    if "partner" in trial:
-        pushing = (trial.get("partner_frame") == "leg") & (trial["partner"][:, 2] < PUSH_FZ)
+    pushing = leg_pushed(trial) if "partner" in trial else np.zeros(len(trace), bool)
     if scenario != "assemble":
         pushing &= ~captured
     out["push_window_s"] = round(float(pushing.sum()) * 1e-3, 3)

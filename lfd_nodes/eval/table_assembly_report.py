@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from lfd_nodes.eval.plots import _save
-from lfd_nodes.eval.table_assembly import (BEFORE_CAPTURE_S, PUSH_FZ, demo_phases, evaluate_model_trials,
-                                           leg_association, read_trial, recovery, teacher_truth)
+from lfd_nodes.eval.table_assembly import (BEFORE_CAPTURE_S, demo_phases, evaluate_model_trials, leg_association,
+                                           leg_pushed, read_trial, recovery, teacher_truth)
 
 import matplotlib.pyplot as plt  # noqa: E402  (plots set the Agg backend)
 
@@ -187,9 +187,9 @@ def fig_unseen_scene(per_model, path):
     items = []
     for scenario in ("centre", "tilted"):
         for bag, (trial, rep) in per_model.get("full", {}).get("_replays", {}).items():
-            if trial["scenario"] != scenario or "partner" not in trial:
+            if trial["scenario"] != scenario:
                 continue
-            pushing = (trial.get("partner_frame") == "leg") & (trial["partner"][:, 2] < PUSH_FZ)
+            pushing = leg_pushed(trial)
             if pushing.any():
                 k = np.flatnonzero(pushing)
                 at = (trial["t_ns"][k[len(k) // 2]] - trial["t_ns"][0]) * 1e-9
@@ -227,8 +227,8 @@ def evaluate(dataset_folder, models_dir, trials_root, results_dir, *, runs=None,
     truth = teacher_truth(data)
     summary = {"dataset": str(dataset_folder), "models": str(models_dir), "selection": learn["selection"],
                "learning": {}, "reproduction": {}, "runs": runs or {}}
-    from lfd_nodes.control.impedance_policy import PolicyLimits, leg_gate_d2
-    summary["leg_gate"] = PolicyLimits().leg_gate if leg_gate is None else float(leg_gate)
+    from lfd_nodes.control.impedance_policy import DEFAULT_LEG_GATE, PolicyLimits, leg_gate_d2
+    summary["leg_gate"] = DEFAULT_LEG_GATE if leg_gate is None else float(leg_gate)
     summary["leg_gate_d2"] = leg_gate_d2(summary["leg_gate"]) if summary["leg_gate"] < 1.0 else None
     for name in MODELS:
         if name not in learn["models"]:

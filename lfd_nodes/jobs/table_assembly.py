@@ -36,7 +36,7 @@ import sys
 import time
 from pathlib import Path
 
-from lfd_nodes.control.impedance_policy import DEFAULT_LEG_GATE as LEG_GATE
+from lfd_nodes.control.impedance_policy import DEFAULT_LEG_GATE as LEG_GATE, PolicyLimits
 from lfd_nodes.launch import ROOT, LaunchError, NodeSpec, load_config
 
 RIG = "table_assembly"
@@ -172,8 +172,10 @@ def main(argv=None) -> int:
     ap.add_argument("--leg-gate", type=float, default=LEG_GATE,
                     help="the controller's leg-frame gate, a chi-square quantile (1.0 = off: Eq. (5.2) alone)")
     a = ap.parse_args(argv)
-    if not 0.0 < a.leg_gate <= 1.0:
-        ap.error(f"--leg-gate must be a quantile in (0, 1], got {a.leg_gate}")
+    try:
+        PolicyLimits(leg_gate=a.leg_gate)      # the impedance policy's own rule
+    except ValueError as e:
+        ap.error(f"--leg-gate: {e}")
     t_start = time.monotonic()
     timing = {}
     try:

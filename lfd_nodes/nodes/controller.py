@@ -58,7 +58,7 @@ from sensor_msgs.msg import JointState
 
 from lfd_nodes import topics
 from lfd_nodes.control.gmra_policy import InputValidator, Watchdog
-from lfd_nodes.control.impedance_policy import DEFAULT_LEG_GATE
+from lfd_nodes.control.impedance_policy import DEFAULT_LEG_GATE, PolicyLimits
 from lfd_nodes.control.modes import build_policy
 from lfd_nodes.nodes import qos
 from lfd_nodes.nodes.runtime import (ExactStampSync, NodeLoop, ns_to_stamp, run_node, stamp_to_ns,
@@ -110,8 +110,7 @@ def validate_config(c: ControllerConfig) -> ControllerConfig:
         raise ValueError("input_frame must not be empty")
     if not (math.isfinite(c.min_transition) and c.min_transition >= 0):
         raise ValueError(f"min_transition must be >= 0, got {c.min_transition!r}")
-    if not (math.isfinite(c.leg_gate) and 0.0 < c.leg_gate <= 1.0):
-        raise ValueError(f"leg_gate must be a quantile in (0, 1] (1 = off), got {c.leg_gate!r}")
+    PolicyLimits(leg_gate=c.leg_gate)       # the impedance policy's own rule for leg_gate
     return c
 
 
