@@ -1,6 +1,6 @@
 """Learn a ball-in-box model with the real learner and run it in the in-process loop (no ROS).
 
-``.venv/bin/python bench/offline_ball_in_box.py data/ball_in_box/seed0b [--model FILE] [--random 20] [--cap 20]
+``.venv/bin/python bench/offline_ball_in_box.py data/ball_in_box/t0 [--model FILE] [--random 20] [--overshoot 0] [--cap 20]
 [--jobs 2] [--output-kind pose|velocity] [--rate-window 0.2|0] [--k 4] [--states 2:10] [--pose-lead 0.4]
 [--output-joints joint_5,joint_6] [--policy rules]``
 
@@ -29,7 +29,7 @@ from common import row  # noqa: E402
 from lfd_nodes.control.gmra_policy import GMRaPolicy  # noqa: E402
 from lfd_nodes.control.rules import IfThenRules  # noqa: E402
 from lfd_nodes.eval.offline import run_offline  # noqa: E402
-from lfd_nodes.eval.trials import evaluation_starts  # noqa: E402
+from lfd_nodes.eval.trials import evaluation_starts, passes_over_the_hole  # noqa: E402
 from lfd_nodes.jobs.evaluate_ball_in_box import TRIAL_SEED  # noqa: E402
 from lfd_nodes.jobs.learn import learn  # noqa: E402
 from lfd_nodes.launch import ROOT  # noqa: E402
@@ -46,7 +46,8 @@ def _trial(args):
         policy = GMRaPolicy.from_file(model, velocity_limits=ArmParams().velocity_limits,
                                       min_transition=min_transition)
     r = run_offline(policy, CALIBRATION, ic, seed=TRIAL_SEED + i, cap_s=cap)
-    return i, bool(r.success), float(r.time_s), tuple(round(float(x), 3) for x in r.ball_uv[-1][:2])
+    return (i, bool(r.success), float(r.time_s), tuple(round(float(x), 3) for x in r.ball_uv[-1][:2]),
+            passes_over_the_hole(r.ball_uv))
 
 
 def main(argv=None) -> int:
@@ -54,6 +55,7 @@ def main(argv=None) -> int:
     ap.add_argument("dataset", type=Path)
     ap.add_argument("--model", type=Path, help="reuse this model file instead of learning one")
     ap.add_argument("--random", type=int, default=20)
+    ap.add_argument("--overshoot", type=int, default=0, help="overshoot starts (the evaluation's o00 ...)")
     ap.add_argument("--cap", type=float, default=20.0)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--min-transition", type=float, default=1e-4)
@@ -84,18 +86,25 @@ def main(argv=None) -> int:
                           progress=lambda line: None, **kw)
         print(f"learned: {report['output_kind']} outputs, inputs {report['features']['selected']}, "
               f"{report['n_states']} states (BIC), model {model}", flush=True)
-    ics, labels = evaluation_starts(trials_per_position=1, n_random=a.random)
+    ics, labels = evaluation_starts(trials_per_position=1, n_random=a.random, n_overshoot=a.overshoot)
     with Pool(a.jobs) as pool:
         res = sorted(pool.map(_trial, [(model, i, ic, a.cap, a.min_transition) for i, ic in enumerate(ics)]))
-    print(" ".join(f"{labels[i]}:{'ok' if s else 'X'}{t:.1f}" for i, s, t, _ in res))
-    print("failed, ball at the end (u, v):", " ".join(f"{labels[i]}{uv}" for i, s, _, uv in res if not s) or "none")
-    trained = [r for r in res if r[0] < 10]
-    rnd = [r for r in res if r[0] >= 10]
+    print(" ".join(f"{labels[i]}:{'ok' if s else 'X'}{t:.1f}" for i, s, t, _, _ in res))
+    print("failed, ball at the end (u, v):", " ".join(f"{labels[i]}{uv}" for i, s, _, uv, _ in res if not s) or "none")
+    trained = [r for r in res if labels[r[0]].startswith("p")]
+    rnd = [r for r in res if labels[r[0]].startswith("r")]
+    over = [r for r in res if labels[r[0]].startswith("o")]
+    passed = [r for r in res if r[4] > 0]
     n_tr, n_rd = sum(r[1] for r in trained), sum(r[1] for r in rnd)
     times = [r[2] for r in trained if r[1]]
     what = "rules" if a.policy == "rules" else "HMM+GMRa"
     row(f"offline {what} trained positions", "10/10", f"{n_tr}/10", n_tr == 10)
     row(f"offline {what} random starts", ">= 90 %", f"{n_rd}/{len(rnd)}", n_rd >= 0.9 * len(rnd))
+    if over:
+        n_ov = sum(r[1] for r in over)
+        row(f"offline {what} overshoot starts", "all", f"{n_ov}/{len(over)}", n_ov == len(over))
+    row(f"offline {what}: out after passing over the hole", "all that passed",
+        f"{sum(r[1] for r in passed)}/{len(passed)}", bool(passed) and all(r[1] for r in passed))
     row("offline median time of trained successes", "n/a",
         f"{np.median(times):.2f} s" if times else "none", None)
     print(f"wall {time.monotonic() - t0:.0f} s", flush=True)

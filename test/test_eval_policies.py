@@ -6,8 +6,9 @@ import pytest
 
 from lfd_nodes.control.random_policy import RandomSettings, RandomStrategy
 from lfd_nodes.control.rules import PITCH_JOINT, ROLL_JOINT, IfThenRules, RuleSettings
-from lfd_nodes.eval.trials import (TrialOutcome, ball_zone, censored_median, evaluation_starts,
-                                   method_statistics)
+from lfd_nodes.eval.report import targets
+from lfd_nodes.eval.trials import (OVERSHOOT_SPEEDS, TrialOutcome, ball_zone, censored_median,
+                                   evaluation_starts, method_statistics, passes_over_the_hole)
 from lfd_nodes.sim.ball_in_box import INITIAL_POSITIONS
 
 DT_NS = 1_000_000
@@ -74,9 +75,10 @@ def test_random_is_seeded_by_the_episode_and_keeps_the_tilt_bounded():
     assert np.all(np.delete(x, [PITCH_JOINT, ROLL_JOINT], axis=1) == 0)
 
 
-def _o(start, success, t=None, zone=""):
+def _o(start, success, t=None, zone="", passes=0):
     return TrialOutcome(bag="b", index=0, start=start, seed=0, success=success, time_s=t,
-                        duration_s=t if success else 20.0, ball_uv_end=None, zone=zone, deterministic=True)
+                        duration_s=t if success else 20.0, ball_uv_end=None, zone=zone, deterministic=True,
+                        hole_passes=passes)
 
 
 def test_statistics_count_failures_as_not_within_the_cap():
@@ -106,3 +108,38 @@ def test_evaluation_starts_are_seeded_and_away_from_the_trained_ones():
     predefined = np.array(list(INITIAL_POSITIONS.values()))
     for ic in ics[30:]:
         assert np.min(np.linalg.norm(predefined - np.array(ic["ball_uv"]), axis=1)) >= 0.02 - 1e-4
+
+
+def test_overshoot_starts_are_their_own_group_and_leave_the_others_unchanged():
+    base = evaluation_starts(trials_per_position=1, n_random=5, seed=7)
+    ics, labels = evaluation_starts(trials_per_position=1, n_random=5, seed=7, n_overshoot=4)
+    assert (ics[:15], labels[:15]) == base and labels[15:] == ["o00", "o01", "o02", "o03"]
+    for ic in ics[15:]:
+        (u, v), (du, dv) = ic["ball_uv"], ic["ball_uv_velocity"]
+        assert abs(u) == pytest.approx(0.05) and v == pytest.approx(INITIAL_POSITIONS[7][1], abs=1e-5)
+        assert OVERSHOOT_SPEEDS[0] <= abs(du) <= OVERSHOOT_SPEEDS[1] and dv == 0.0
+        assert np.sign(du) == -np.sign(u)                         # towards the hole
+    assert {np.sign(ic["ball_uv"][0]) for ic in ics[15:]} == {-1.0, 1.0}
+    st = method_statistics([_o("p1", True, 3.0), _o("r00", True, 4.0), _o("o00", True, 6.0, passes=1),
+                            _o("o01", False, zone="hole_wall", passes=2), _o("o02", True, 0.8)])
+    assert st["overshoot"]["trials"] == 3 and st["random"]["trials"] == 1 and st["trained"]["trials"] == 1
+    assert st["all"]["passed_the_hole"] == 2 and st["all"]["out_after_passing_the_hole"] == 1
+    row = next(t for t in targets({"hmm_bic": st}) if "overshoots" in t["target"])
+    assert not row["met"] and row["measured"].startswith("1 of the 2") and "2/3" in row["measured"]
+    ok = method_statistics([_o("p1", True, 3.0), _o("o00", True, 6.0, passes=1)])
+    assert next(t for t in targets({"hmm_bic": ok}) if "overshoots" in t["target"])["met"]
+    never = method_statistics([_o("p1", True, 3.0), _o("o00", True, 0.7)])
+    row = next(t for t in targets({"hmm_bic": never}) if "overshoots" in t["target"])
+    assert not row["met"] and row["missed_by"] == "no trial passed the hole"
+
+
+def test_a_pass_over_the_hole_is_counted_only_when_the_ball_crosses_it_along_the_wall():
+    wall = 0.06
+    u = np.linspace(0.05, -0.05, 101)
+    across = np.c_[u, np.full_like(u, wall)]
+    assert passes_over_the_hole(across) == 1
+    assert passes_over_the_hole(np.vstack([across, across[::-1]])) == 2        # over and back
+    assert passes_over_the_hole(np.c_[u, np.full_like(u, 0.0)]) == 0           # mid-floor, not along the wall
+    out = np.vstack([across[:50], [[0.0, 0.075], [0.0, 0.09]]])                # went out through it
+    assert passes_over_the_hole(out) == 0
+    assert passes_over_the_hole(np.zeros((0, 2))) == 0

@@ -160,6 +160,33 @@ def test_ball_passing_beside_the_hole_stays_in(rig):
     assert rig.ball_in_box()[0] < -0.08                  # it reached the back-right corner
 
 
+def test_a_start_may_set_the_ball_rolling_and_it_overshoots_the_hole(rig):
+    """``ball_uv_velocity``: the ball starts rolling without slip (it keeps its speed on
+    the level floor, apart from rolling friction) and, sent along the hole wall at
+    0.2 m/s with no command, rolls over the hole to the far corner (the evaluation's
+    overshoot starts); a bad velocity is refused with the key named."""
+    u0, v0 = INITIAL_POSITIONS[7]
+    used = rig.reset({"ball_uv": [u0, v0], "ball_uv_velocity": [-0.2, 0.0]}, seed=1)
+    assert used["ball_uv_velocity"] == [-0.2, 0.0]
+    d = rig.data
+    dof = rig._ball_dof
+    lin, ang = d.qvel[dof:dof + 3].copy(), d.qvel[dof + 3:dof + 6].copy()
+    assert np.linalg.norm(lin) == pytest.approx(0.2)
+    contact = lin + np.cross(ang, -BALL_RADIUS * rig.floor_normal())
+    assert np.linalg.norm(contact) < 1e-9                    # rolling, not sliding
+    run(rig, 100)
+    u1 = rig.ball_in_box()[0]
+    assert 0.05 - 0.1 * 0.2 * 1.05 < u1 < 0.05 - 0.1 * 0.2 * 0.85   # kept its speed for 0.1 s
+    run(rig, 2000)
+    assert not rig.done()
+    assert rig.ball_in_box()[0] < -0.08                      # over the hole and on to the corner
+    rest = rig.reset({"ball_uv": [u0, v0]}, seed=1)
+    assert "ball_uv_velocity" not in rest and np.all(d.qvel[dof:dof + 6] == 0.0)
+    for bad in ([0.6, 0.0], [float("nan"), 0.0], [0.1]):
+        with pytest.raises(ValueError, match="ball_uv_velocity"):
+            rig.reset({"position": 7, "ball_uv_velocity": bad})
+
+
 def test_initial_positions_valid_and_seeded(rig):
     half = np.array(FLOOR_HALF)
     for k, uv in INITIAL_POSITIONS.items():

@@ -48,6 +48,8 @@ class TrialOutcome:
     ball_uv_end : (u, v) of the ball when the trial stopped, m (box frame), or None.
     zone : where a failed trial's ball was at the end (:func:`ball_zone`), "" on success.
     deterministic : no lockstep wait timed out.
+    hole_passes : times the ball rolled over the hole along the hole wall without going
+        out (:func:`passes_over_the_hole`, the "surpassing" of thesis §4.3.3.2).
     """
 
     bag: str
@@ -60,6 +62,7 @@ class TrialOutcome:
     ball_uv_end: tuple | None
     zone: str
     deterministic: bool
+    hole_passes: int = 0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -84,6 +87,33 @@ def ball_zone(u: float, v: float) -> str:
     return "interior"
 
 
+def passes_over_the_hole(uv) -> int:
+    """Passes over the hole in a (N, 2+) series of ball positions (u, v, ...), m, box frame.
+
+    A pass: the ball against the hole wall (within 4 mm of its rest there) enters the hole's
+    span (|u| < the opening's half width) from one side and leaves it on the other, still
+    against the wall (not out) — the "surpassing" of thesis §4.3.3.2."""
+    from lfd_nodes.sim.ball_in_box import BALL_RADIUS, FLOOR_HALF, HOLE_HALF_WIDTH
+
+    uv = np.asarray(uv, dtype=float)
+    if uv.ndim != 2 or uv.shape[0] == 0:
+        return 0
+    rest_v, near = FLOOR_HALF[1] - BALL_RADIUS, 0.004
+    u, v = uv[:, 0], uv[:, 1]
+    zone = (v > rest_v - near) & (np.abs(u) < HOLE_HALF_WIDTH)
+    count, k, n = 0, 0, len(u)
+    while k < n:
+        if zone[k]:
+            j = k
+            while j < n and zone[j]:
+                j += 1
+            if 0 < k and j < n and np.sign(u[k - 1]) != np.sign(u[j]) and v[j] < rest_v + near:
+                count += 1
+            k = j
+        k += 1
+    return count
+
+
 def start_label(initial_condition) -> str:
     ic = initial_condition or {}
     if isinstance(ic.get("position"), int):
@@ -105,7 +135,7 @@ def trial_outcome(path, start: str | None = None) -> TrialOutcome:
     start_ns, end_ns = int(meta["start_ns"]), int(meta["end_ns"])
     ic = json.loads(meta.get("initial_condition", "null")) or {}
     label = start or (f"p{ic['ball_position']}" if isinstance(ic.get("ball_position"), int) else "random")
-    out_ns, last_uv = None, None
+    out_ns, uv = None, []
     topics = set(bag.topics)
     want = [t for t in ("/task/events", "/task/ball_in_box") if t in topics]
     for m in bag.decoded(want):
@@ -114,7 +144,8 @@ def trial_outcome(path, start: str | None = None) -> TrialOutcome:
             if ev.get("event") == "ball_out" and out_ns is None:
                 out_ns = m.log_time_ns
         else:
-            last_uv = (float(m.data.point.x), float(m.data.point.y))
+            uv.append((float(m.data.point.x), float(m.data.point.y)))
+    last_uv = uv[-1] if uv else None
     success = meta.get("outcome") == "success" and (out_ns is not None or "/task/events" not in topics)
     time_s = (end_ns - start_ns) * 1e-9 if success else None
     losses = json.loads(meta.get("losses", "{}"))
@@ -123,7 +154,8 @@ def trial_outcome(path, start: str | None = None) -> TrialOutcome:
                         time_s=None if time_s is None else round(time_s, 3),
                         duration_s=round((end_ns - start_ns) * 1e-9, 3),
                         ball_uv_end=last_uv, zone="" if success or last_uv is None else ball_zone(*last_uv),
-                        deterministic=bool(losses.get("deterministic", True)))
+                        deterministic=bool(losses.get("deterministic", True)),
+                        hole_passes=passes_over_the_hole(uv))
 
 
 def _spread(times: np.ndarray) -> dict:
@@ -156,23 +188,40 @@ def method_statistics(outcomes) -> dict:
         return {"trials": len(os_), "successes": len(ok),
                 "success_rate": round(len(ok) / len(os_), 4) if os_ else None,
                 "median_time_s_censored": None if not math.isfinite(med) else round(med, 3),
-                "times_of_successes": _spread(times), "failure_zones": zones}
+                "times_of_successes": _spread(times), "failure_zones": zones,
+                "passed_the_hole": sum(o.hole_passes > 0 for o in os_),
+                "out_after_passing_the_hole": sum(o.hole_passes > 0 and o.success for o in os_)}
 
     trained = [o for o in outcomes if o.start.startswith("p")]
-    random_ = [o for o in outcomes if not o.start.startswith("p")]
+    overshoot = [o for o in outcomes if o.start.startswith("o")]
+    random_ = [o for o in outcomes if not o.start.startswith(("p", "o"))]
     per_position = {}
     for o in trained:
         per_position.setdefault(o.start, []).append(o)
     return {"all": group(outcomes), "trained": group(trained), "random": group(random_),
+            "overshoot": group(overshoot),
             "per_position": {k: group(v) for k, v in sorted(per_position.items(), key=lambda kv: int(kv[0][1:]))},
             "non_deterministic": sum(not o.deterministic for o in outcomes)}
 
 
-def evaluation_starts(*, trials_per_position: int = 3, n_random: int = 20, seed: int = 1000):
+OVERSHOOT_SPEEDS = (0.15, 0.25)   # m/s, the range of the overshoot starts' rolling speed
+
+
+def evaluation_starts(*, trials_per_position: int = 3, n_random: int = 20, seed: int = 1000,
+                      n_overshoot: int = 0):
     """The starts, in order: each trained position ``trials_per_position`` times, then
     ``n_random`` seeded random floor positions (:func:`random_ball_position`: at least one ball
-    diameter from every predefined position). Returns ``(initial_conditions, labels)``."""
-    from lfd_nodes.sim.ball_in_box import random_ball_position
+    diameter from every predefined position), labelled ``r00`` ..., then ``n_overshoot``
+    overshoot starts ``o00`` ...: the ball at hole-wall position 7 or 8 (alternately, 50 mm
+    either side of the hole) already rolling towards the hole at a seeded speed in
+    :data:`OVERSHOOT_SPEEDS`. Left alone on the level box such a ball rolls over the hole and on
+    to the far corner (0.15 and 0.2 m/s from position 7, the rig without commands: it stops at
+    u = -0.09 m; at 0.1 m/s it stops at the hole's edge), so these starts make the situation of
+    thesis §4.3.3.2 ("the ball reached and surpassed the hole") happen on purpose; whether the
+    policy then gets it out is the recovery the thesis reports. Returns
+    ``(initial_conditions, labels)``. Adding overshoot starts leaves the others unchanged (their
+    own generator)."""
+    from lfd_nodes.sim.ball_in_box import INITIAL_POSITIONS, random_ball_position
 
     ics, labels = [], []
     for rep in range(trials_per_position):
@@ -184,6 +233,14 @@ def evaluation_starts(*, trials_per_position: int = 3, n_random: int = 20, seed:
         u, v = random_ball_position(rng)
         ics.append({"ball_uv": [round(u, 5), round(v, 5)]})
         labels.append(f"r{i:02d}")
+    rng_o = np.random.default_rng([seed, 1])
+    for i in range(n_overshoot):
+        position = 7 if i % 2 == 0 else 8
+        u, v = INITIAL_POSITIONS[position]
+        speed = float(rng_o.uniform(*OVERSHOOT_SPEEDS))
+        ics.append({"ball_uv": [round(u, 5), round(v, 5)],
+                    "ball_uv_velocity": [round(-math.copysign(speed, u), 4), 0.0]})
+        labels.append(f"o{i:02d}")
     return ics, labels
 
 

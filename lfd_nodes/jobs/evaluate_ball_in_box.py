@@ -1,7 +1,8 @@
 """Ball-in-box: learn every method's model, run the trials through the graph, write the report.
 
 ``python -m lfd_nodes.jobs.evaluate_ball_in_box DATASET [--results results/ball_in_box]
-[--methods teacher,hmm_bic,...] [--trials-per-position 3] [--random 20] [--cap 20] [--parallel 2]``
+[--methods teacher,hmm_bic,...] [--trials-per-position 3] [--random 20] [--overshoot 6] [--cap 20]
+[--parallel 2]``
 
 :func:`run_evaluation` (what the lead's ``lfd_nodes.jobs.ball_in_box.main``
 calls after recording or reusing the dataset):
@@ -71,6 +72,10 @@ from lfd_nodes.eval.methods import LABELS, LEARNED, METHODS
 
 DEFAULT_CAP_S = 20.0
 TRIAL_SEED = 5000
+# Overshoot starts per method (the ball sent rolling past the hole, eval.trials.evaluation_starts):
+# 6 = 3 from each side, which adds 6 x 8 trials (≈ 12 % of the job's trials) to test the recovery of
+# thesis §4.3.3.2 — the learned policy's own trials never passed the hole (session-7 measurement).
+DEFAULT_OVERSHOOT = 6
 PHYSICS_NOTE = (
     "Physics: the ball's weight (0.32 N) acting at its place on the floor gives a moment about the sensor's "
     "horizontal axes (Tx, Ty: ~0.036 N·m across the box, ~0.055 N·m along it) and, while it rolls and hits "
@@ -86,6 +91,7 @@ def _domain_base() -> int:
 
 
 def run_evaluation(dataset_folder, results_dir, *, methods=METHODS, trials_per_position=3, n_random=20,
+                   n_overshoot=DEFAULT_OVERSHOOT,
                    cap_s=DEFAULT_CAP_S, parallel=2, n_states_range=(2, 10), sensitivity=True, seed=TRIAL_SEED,
                    split="train", command="", progress=print) -> dict:
     """The whole evaluation; returns the summary dict (also written to ``summary.json``)."""
@@ -127,9 +133,10 @@ def run_evaluation(dataset_folder, results_dir, *, methods=METHODS, trials_per_p
         notes.append("the dataset has no query-split bags: no open-loop query evaluation")
 
     # -- trials
-    ics, labels = evaluation_starts(trials_per_position=trials_per_position, n_random=n_random, seed=seed)
+    ics, labels = evaluation_starts(trials_per_position=trials_per_position, n_random=n_random, seed=seed,
+                                    n_overshoot=n_overshoot)
     plan = {"initial_conditions": ics, "labels": labels, "seed": seed, "cap_s": cap_s,
-            "trials_per_position": trials_per_position, "n_random": n_random}
+            "trials_per_position": trials_per_position, "n_random": n_random, "n_overshoot": n_overshoot}
     trials_dir = results / "trials"
     trials_dir.mkdir(parents=True, exist_ok=True)
     plan_path = results / "trial_plan.json"
@@ -214,7 +221,8 @@ def run_evaluation(dataset_folder, results_dir, *, methods=METHODS, trials_per_p
 
     summary = {
         "command": command or f"run_evaluation({dataset_folder}, {results})", "git_sha": git_sha(),
-        "dataset": str(dataset_folder), "plan": {k: plan[k] for k in ("seed", "cap_s", "trials_per_position", "n_random")},
+        "dataset": str(dataset_folder), "plan": {k: plan[k] for k in ("seed", "cap_s", "trials_per_position", "n_random",
+                                                             "n_overshoot")},
         "starts": dict(zip(labels, ics)),
         "learning": None if report is None else {
             "selected": report["features"]["selected"], "k": report["selection"]["k"],
@@ -322,6 +330,8 @@ def main(argv=None) -> int:
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--trials-per-position", type=int, default=3)
     ap.add_argument("--random", type=int, default=20)
+    ap.add_argument("--overshoot", type=int, default=DEFAULT_OVERSHOOT,
+                    help="overshoot starts: the ball sent rolling past the hole (eval.trials.evaluation_starts)")
     ap.add_argument("--cap", type=float, default=DEFAULT_CAP_S)
     ap.add_argument("--parallel", type=int, default=2)
     ap.add_argument("--states", default="2:10")
@@ -335,12 +345,13 @@ def main(argv=None) -> int:
         print(f"evaluate: unknown method(s) {unknown}; known: {list(METHODS)}", file=sys.stderr)
         return 2
     s = run_evaluation(a.dataset, a.results, methods=methods, trials_per_position=a.trials_per_position,
-                       n_random=a.random, cap_s=a.cap, parallel=a.parallel, n_states_range=(lo, hi),
+                       n_random=a.random, n_overshoot=a.overshoot, cap_s=a.cap, parallel=a.parallel, n_states_range=(lo, hi),
                        sensitivity=not a.no_sensitivity, split=None if a.split == "all" else a.split,
                        command="python -m lfd_nodes.jobs.evaluate_ball_in_box " + " ".join(argv or sys.argv[1:]))
     for m, st in s["methods"].items():
         print(f"{LABELS.get(m, m):28s} trained {st['trained']['successes']}/{st['trained']['trials']}  "
               f"random {st['random']['successes']}/{st['random']['trials']}  "
+              f"overshoot {st['overshoot']['successes']}/{st['overshoot']['trials']}  "
               f"median {st['all']['median_time_s_censored']} s")
     return 0
 

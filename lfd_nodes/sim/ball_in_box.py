@@ -53,7 +53,11 @@ Initial conditions: the ten predefined resting positions along the walls
 exact layout the thesis text does not give), an explicit floor position
 (``{"ball_uv": [u, v]}``, m, floor-centred box frame), or ``None`` /
 ``{"position": "random"}``: a seeded random floor position at least one
-ball diameter from every predefined one. Events: ``ball_out`` when the
+ball diameter from every predefined one. Any of these may add
+``"ball_uv_velocity": [du, dv]`` (m/s, box frame, each within ±0.5): the ball
+then starts ROLLING (no slip: ω = n × v / r) at that velocity, for the
+evaluation's overshoot starts (a ball sent past the hole, thesis §4.3.3.2:
+"the ball reached and surpassed the hole"). Events: ``ball_out`` when the
 ball has passed through the hole (then :meth:`BallInBoxRig.done`), and
 ``ball_escaped`` if it leaves the box any other way.
 """
@@ -198,8 +202,26 @@ class BallInBoxRig(ArmRig):
             self._rest_mount(None)
             return {"with_ball": False}
         position, uv = _resolve_ball_position(initial_condition, rng)
+        velocity = _resolve_ball_velocity(initial_condition)
         self._rest_mount(uv)
-        return {"ball_position": position, "ball_uv": [float(uv[0]), float(uv[1])]}
+        used = {"ball_position": position, "ball_uv": [float(uv[0]), float(uv[1])]}
+        if velocity is not None:
+            self._roll_ball(velocity)
+            used["ball_uv_velocity"] = [float(velocity[0]), float(velocity[1])]
+        return used
+
+    def _roll_ball(self, velocity_uv) -> None:
+        """Set the placed ball rolling without slip at ``velocity_uv`` (m/s,
+        along the floor, box frame): linear velocity v and angular velocity
+        ω = n × v / r, so the contact point is at rest (v + ω × (−r n) = 0).
+        A free joint's angular velocity is in the body frame, which is the
+        world frame here (:meth:`_place_ball` sets the identity orientation)."""
+        d = self.data
+        R = d.xmat[self._container].reshape(3, 3)
+        v = R @ np.array([velocity_uv[0], velocity_uv[1], 0.0])
+        n = R[:, 2]
+        d.qvel[self._ball_dof:self._ball_dof + 3] = v
+        d.qvel[self._ball_dof + 3:self._ball_dof + 6] = np.cross(n, v) / BALL_RADIUS
 
     def _place_ball(self, uv) -> None:
         """The ball at rest on the floor at ``uv``, for the current container
@@ -309,6 +331,21 @@ def _resolve_ball_position(initial_condition, rng: np.random.Generator):
     if isinstance(position, bool) or position not in INITIAL_POSITIONS:
         raise ValueError(f"initial_condition position must be 1..10 or 'random', got {position!r}")
     return int(position), INITIAL_POSITIONS[position]
+
+
+MAX_START_SPEED = 0.5   # m/s, the largest ``ball_uv_velocity`` component a start may give
+
+
+def _resolve_ball_velocity(initial_condition):
+    """(2,) the start velocity of ``ball_uv_velocity`` (m/s, box frame), or None."""
+    ic = initial_condition or {}
+    if "ball_uv_velocity" not in ic:
+        return None
+    vel = np.asarray(ic["ball_uv_velocity"], dtype=float)
+    if vel.shape != (2,) or not np.all(np.isfinite(vel)) or np.any(np.abs(vel) > MAX_START_SPEED):
+        raise ValueError(f"initial_condition ball_uv_velocity must be 2 values within ±{MAX_START_SPEED} m/s, "
+                         f"got {ic['ball_uv_velocity']!r}")
+    return vel
 
 
 def random_ball_position(rng: np.random.Generator, min_distance: float = 2 * BALL_RADIUS):
