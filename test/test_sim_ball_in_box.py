@@ -99,6 +99,16 @@ def test_ball_pressed_to_the_hole_wall_rolls_along_it_at_a_small_pitch(rig):
     assert rig.ball_in_box()[0] > start[0]   # it rolled the way the floor slopes
 
 
+@pytest.mark.parametrize("speed", [0.05, -0.05])
+def test_a_rolling_ball_coasts_on_the_floor(rig, speed):
+    """Rolling friction is Tabor's hysteresis (5e-6 m, ball_in_box_scene.xml): a ball
+    sent at 5 cm/s across the box at home rolls on for more than 4 cm in 1.2 s, either
+    way. MuJoCo's default (1e-4 m, a 0.57 deg dead band) stopped it within ≈ 2 cm."""
+    rig.reset({"ball_uv": [0.0, 0.0], "ball_uv_velocity": [speed, 0.0]}, seed=0)
+    run(rig, 1200)
+    assert abs(rig.ball_in_box()[0]) > 0.04
+
+
 def run_until_done(rig, ticks):
     for _ in range(ticks):
         rig.step()
@@ -233,12 +243,12 @@ def test_container_mass_dominates_the_raw_wrench(rig):
     velocity(rig)
     run(rig, 600)                      # the ball rolls to the lower (right) wall
     assert abs(rig.ball_in_box()[1]) > 0.05               # the ball went to a side wall
-    velocity(rig, q6=-0.5)
-    run(rig, 150)
+    velocity(rig, q6=-0.05)            # levelled back slowly: a quick return throws the freely
+    run(rig, 1500)                     # rolling ball off the wall (rolling friction 5e-6 m)
     velocity(rig)
-    run(rig, 800)
+    run(rig, 200)
     after = rig.read_sensors().wrench[3:]
-    assert abs(rig.ball_in_box()[1]) > 0.035              # and stayed off the centre
+    assert abs(rig.ball_in_box()[1]) > 0.05               # and stayed at the wall
     assert np.max(np.abs(after - before)) > 10 * FTSensorSpec().noise_sigma[3]
 
 

@@ -37,11 +37,12 @@
 <mujoco model="ball_box">
   <compiler angle="degree"/>
   <default>
-    <!-- torsional friction 2e-5 m: the ball's Hertzian contact patch (see
+    <!-- torsional friction 2e-5 m and rolling friction 5e-6 m: the ball's
+         Hertzian contact patch and Tabor's rolling hysteresis (see
          ball_in_box_scene.xml; MuJoCo uses the larger of the two geoms') -->
     <default class="box_wall">
       <geom type="box" contype="1" conaffinity="1" density="0" condim="3"
-            friction="0.3 2e-5 0.0001" solref="0.004 1" rgba="0.85 0.9 1.0 0.55"/>
+            friction="0.3 2e-5 5e-6" solref="0.004 1" rgba="0.85 0.9 1.0 0.55"/>
     </default>
     <default class="mount">
       <joint type="hinge" limited="false" armature="0"/>
