@@ -30,11 +30,12 @@ Physical numbers (models/ball_box.xml, models/ball_in_box_scene.xml)
   the torque about the tool axis by ≈ 0.036 N·m, against a torque σ of
   0.0013 N·m: SNR ≈ 50 and ≈ 27 per sample. The container itself weighs
   3.5 N, 11 × the ball: its mass dominates the raw wrench (thesis §3.1).
-* contacts: one sphere against seven boxes and the table plane (condim 6
-  for the ball's rolling friction; its spin friction is the Hertzian
-  patch's, 2e-5 m, not MuJoCo's default 0.005 m, which made the ball stick
-  to the hole wall: ball_in_box_scene.xml); the physics step stays well below the
-  1 ms budget.
+* contacts: one sphere against seven boxes and the table plane (condim 6:
+  the ball's spin and rolling friction are the Hertzian contact's, 2e-5 m and
+  5e-6 m, not MuJoCo's defaults 0.005 m, which made the ball stick to the hole
+  wall, and 1e-4 m, a 0.57° dead band in which a slowly rolling ball stopped
+  short of the hole: ball_in_box_scene.xml); the physics step stays well below
+  the 1 ms budget.
 
 The physical unit (container, bracket and ball masses) is drawn once, from
 the rig parameter ``unit_seed`` (:class:`~lfd_nodes.sim.arm.ArmParams`);
