@@ -15,3 +15,14 @@ def test_reuse_key_follows_the_model_parameters_not_the_provenance(tmp_path):
     c = save_example(tmp_path / "c.npz", spec=spec)                              # another header key
     assert key != _reuse_key("hmm_bic", plan, tmp_path, c)
     assert "model_parameters_sha256" not in _reuse_key("rules", plan, tmp_path, None)
+
+
+def test_trial_graphs_start_longest_expected_first():
+    from lfd_nodes.eval.methods import METHODS
+    from lfd_nodes.jobs.evaluate_ball_in_box import launch_order
+
+    order = launch_order(METHODS)
+    assert sorted(order) == sorted(METHODS)                  # nothing dropped, nothing run twice
+    assert order[0] == "random" and order[-1] == "hmm_bic"   # the one that runs to the cap goes first
+    assert launch_order(("hmm_bic", "teacher")) == ["teacher", "hmm_bic"]
+    assert launch_order(("new_method", "hmm_bic")) == ["hmm_bic", "new_method"]   # unknown: last

@@ -76,6 +76,21 @@ TRIAL_SEED = 5000
 # 6 = 3 from each side, which adds 6 x 8 trials (≈ 12 % of the job's trials) to test the recovery of
 # thesis §4.3.3.2 — the learned policy's own trials never passed the hole (session-7 measurement).
 DEFAULT_OVERSHOOT = 6
+# Launch order of the trial graphs, longest expected first (the classic longest-processing-time rule),
+# so the two lanes stay busy to the end instead of one long method running alone last with a core idle.
+# Expected sim seconds per trial, measured on f0 on 2026-12-20 (56 trials each, cap 20 s): random
+# runs to the cap on most starts; the others as measured (rules 8.0, LWR 4.9, teacher 4.1, GMM 4.1,
+# HMM 8/2/BIC 3.4/2.9/2.7). Only the order depends on it: every method runs the same starts and seeds.
+EXPECTED_SIM_S_PER_TRIAL = {"random": 18.0, "rules": 8.0, "lwr": 4.9, "teacher": 4.1, "gmm": 4.1,
+                            "hmm_8": 3.4, "hmm_2": 2.9, "hmm_bic": 2.7}
+
+
+def launch_order(methods) -> list:
+    """``methods`` sorted longest expected first (ties and unknown methods keep their given order)."""
+    methods = list(methods)
+    return sorted(methods, key=lambda m: (-EXPECTED_SIM_S_PER_TRIAL.get(m, 0.0), methods.index(m)))
+
+
 PHYSICS_NOTE = (
     "Physics: the ball's weight (0.32 N) acting at its place on the floor gives a moment about the sensor's "
     "horizontal axes (Tx, Ty: ~0.036 N·m across the box, ~0.055 N·m along it) and, while it rolls and hits "
@@ -142,7 +157,8 @@ def run_evaluation(dataset_folder, results_dir, *, methods=METHODS, trials_per_p
     plan_path = results / "trial_plan.json"
     plan_path.write_text(json.dumps(plan, indent=1))
     jobs = []
-    for k, m in enumerate(methods):
+    for m in launch_order(methods):
+        k = methods.index(m)    # the domain follows the method's place in the list, not the launch order
         out = trials_dir / m
         key = _reuse_key(m, plan, dataset_folder, paths.get(m))
         if (out / "outcomes.json").exists() and _read_json(out / REUSE_KEY_FILE) == key:
