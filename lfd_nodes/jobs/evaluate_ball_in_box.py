@@ -52,6 +52,15 @@ ball_in_box --name t0 --seed 0 --reuse``): learning 0.5 min, trials 63.1 min, 63
 peak RSS 0.34 GB; but the test suite ran beside it for 27 of those minutes (load 8–9), and the
 trial graphs ran at a real-time factor of 0.45–0.55 two at a time (random, alone at the end:
 1.02). An idle run, which would decide the ≤ 60 min target, was not made.
+
+Measured on 2026-12-20, idle (dataset ``f0``, 56 trials per method = 30 trained + 20 random + 6
+overshoot, ``/usr/bin/time -v scripts/lfd.sh ball_in_box --name f0 --seed 0 --reuse``): learning
+0.4 min, trials 62.9 min, 63.6 min in all, peak RSS 0.35 GB. Sim seconds per method: teacher 230,
+HMM BIC/2/8 154/163/188, GMM 232, LWR 276, rules 449, random 1010 (2 702 s). Two graphs at once
+ran at a real-time factor of 0.30–0.42 each (0.7–0.8 together), the random graph alone at the end
+at ≈ 1.3 — on this machine two lockstep graphs at once gained little over one — while an
+interrupted run earlier the same day had run two at once at 1.07–1.2 each. Since then the graphs
+start longest expected first (:func:`launch_order`); not yet timed.
 """
 from __future__ import annotations
 
