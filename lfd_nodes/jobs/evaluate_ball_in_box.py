@@ -126,6 +126,7 @@ def run_evaluation(dataset_folder, results_dir, *, methods=METHODS, trials_per_p
     from lfd_nodes.jobs.learn import load_training_data, training_settings
     from lfd_nodes.learning.model_io import load_model
 
+    sha = git_sha()   # read at the start: a commit made during an hour-long run is not the code that ran it
     t0 = time.monotonic()
     dataset_folder, results = Path(dataset_folder), Path(results_dir)
     results.mkdir(parents=True, exist_ok=True)
@@ -245,7 +246,7 @@ def run_evaluation(dataset_folder, results_dir, *, methods=METHODS, trials_per_p
         notes.append(render["note"])
 
     summary = {
-        "command": command or f"run_evaluation({dataset_folder}, {results})", "git_sha": git_sha(),
+        "command": command or f"run_evaluation({dataset_folder}, {results})", "git_sha": sha,
         "dataset": str(dataset_folder), "plan": {k: plan[k] for k in ("seed", "cap_s", "trials_per_position", "n_random",
                                                              "n_overshoot")},
         "starts": dict(zip(labels, ics)),

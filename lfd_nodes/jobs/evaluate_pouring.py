@@ -173,6 +173,7 @@ def run_evaluation(dataset, results, *, parallel=2, command="", progress=print) 
     from lfd_nodes.jobs.record import ensure_domain_id
     from lfd_nodes.learning.model_io import load_model, read_header, save_model
 
+    sha = git_sha()   # read at the start: a commit made during an hour-long run is not the code that ran it
     t0 = time.monotonic()
     dataset, results = Path(dataset), Path(results)
     results.mkdir(parents=True, exist_ok=True)
@@ -278,7 +279,7 @@ def run_evaluation(dataset, results, *, parallel=2, command="", progress=print) 
         notes.append(f"figures incomplete: {type(e).__name__}: {e}")
 
     summary = {
-        "command": command or f"run_evaluation({dataset}, {results})", "git_sha": git_sha(),
+        "command": command or f"run_evaluation({dataset}, {results})", "git_sha": sha,
         "dataset": str(dataset), "cap_s": cap_s, "trial_seed": TRIAL_SEED, "sets": sets,
         "learning": {"selected": hx["features"]["selected"], "mi_table": hx["selection"]["mi_table"],
                      "mifs_steps": hx["selection"]["steps"], "hmm_states": hx["n_states"], "bic": hx.get("bic"),
