@@ -8,7 +8,8 @@ from lfd_nodes.control.random_policy import RandomSettings, RandomStrategy
 from lfd_nodes.control.rules import PITCH_JOINT, ROLL_JOINT, IfThenRules, RuleSettings
 from lfd_nodes.eval.report import targets
 from lfd_nodes.eval.trials import (OVERSHOOT_SPEEDS, TrialOutcome, ball_zone, censored_median,
-                                   evaluation_starts, method_statistics, passes_over_the_hole)
+                                   evaluation_starts, method_statistics, paired_comparison,
+                                   passes_over_the_hole)
 from lfd_nodes.sim.ball_in_box import INITIAL_POSITIONS
 
 DT_NS = 1_000_000
@@ -143,3 +144,16 @@ def test_a_pass_over_the_hole_is_counted_only_when_the_ball_crosses_it_along_the
     out = np.vstack([across[:50], [[0.0, 0.075], [0.0, 0.09]]])                # went out through it
     assert passes_over_the_hole(out) == 0
     assert passes_over_the_hole(np.zeros((0, 2))) == 0
+
+
+def test_paired_comparison_counts_a_failure_as_the_cap_and_refuses_other_starts():
+    ref = [_o("p1", True, 2.0), _o("p2", True, 3.0), _o("r00", True, 4.0), _o("o00", False)]
+    slow = [_o("p1", True, 3.0), _o("p2", True, 4.5), _o("r00", False), _o("o00", False)]
+    c = paired_comparison(ref, slow, cap_s=20.0)
+    assert (c["n"], c["slower"], c["faster"], c["ties"]) == (4, 3, 0, 1)
+    assert c["median_ratio"] == pytest.approx(np.median([1.5, 1.5, 5.0, 1.0]))
+    assert 0 < c["wilcoxon_p"] <= 1
+    same = paired_comparison(ref, ref, cap_s=20.0)
+    assert same["slower"] == same["faster"] == 0 and same["wilcoxon_p"] is None
+    with pytest.raises(ValueError, match="same starts and seeds"):
+        paired_comparison(ref, slow[::-1], cap_s=20.0)

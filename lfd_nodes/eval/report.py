@@ -195,6 +195,15 @@ def write_report(summary: dict, path) -> Path:
       "along the hole wall at least once without going out (eval.trials.passes_over_the_hole), and how many of "
       "those went out in the end.\n")
     a("![times](time_comparison.png)\n")
+    if s.get("paired_with_hmm_bic"):
+        a("Paired with HMM + GMRa (BIC), trial by trial on the same starts and seeds (a failure counts as the "
+          "cap; eval.trials.paired_comparison):\n")
+        a("| method | slower / faster / tied | median time ratio | Wilcoxon signed-rank p |")
+        a("|---|---|---|---|")
+        for m, c in s["paired_with_hmm_bic"].items():
+            a(f"| {LABELS.get(m, m)} | {c['slower']} / {c['faster']} / {c['ties']} of {c['n']} | "
+              f"{_fmt(c['median_ratio'], '')} | {_fmt(c['wilcoxon_p'], '')} |")
+        a("")
     a("## Targets of issue 5\n")
     a("| target | measured | met | missed by |")
     a("|---|---|---|---|")

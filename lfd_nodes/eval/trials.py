@@ -204,6 +204,40 @@ def method_statistics(outcomes) -> dict:
             "non_deterministic": sum(not o.deterministic for o in outcomes)}
 
 
+def paired_comparison(reference, other, cap_s: float) -> dict:
+    """``other`` against ``reference`` trial by trial on the same starts and seeds.
+
+    Both are lists of :class:`TrialOutcome` (or their dicts) of the same plan; a failed trial
+    counts as ``cap_s`` (it was not out within the cap, so it ranks behind every success and two
+    failures tie). Returns ``{"n", "slower", "faster", "ties", "median_ratio", "wilcoxon_p"}``:
+    how many trials ``other`` took longer / shorter, the median of other / reference, and the
+    two-sided Wilcoxon signed-rank p-value of the paired differences (None when every pair
+    ties). A comparison beside the report's targets, not one of them: the issue's "measurably
+    worse" is judged on successes (:func:`lfd_nodes.eval.report.targets`)."""
+    from scipy.stats import wilcoxon
+
+    def rows(outcomes):
+        return [o if isinstance(o, dict) else o.as_dict() for o in outcomes]
+
+    ref, oth = rows(reference), rows(other)
+    if [(r["start"], r["seed"]) for r in ref] != [(o["start"], o["seed"]) for o in oth]:
+        raise ValueError("paired_comparison: the two methods' trials are not on the same starts and seeds")
+
+    def time(r):
+        return float(r["time_s"]) if r["success"] and r["time_s"] is not None else float(cap_s)
+
+    a = np.array([time(r) for r in ref])
+    b = np.array([time(o) for o in oth])
+    d = b - a
+    out = {"n": int(len(d)), "slower": int((d > 0).sum()), "faster": int((d < 0).sum()),
+           "ties": int((d == 0).sum()),
+           "median_ratio": round(float(np.median(b / a)), 3) if len(d) and np.all(a > 0) else None,
+           "wilcoxon_p": None}
+    if np.any(d != 0):
+        out["wilcoxon_p"] = float(f"{wilcoxon(b, a).pvalue:.3g}")
+    return out
+
+
 OVERSHOOT_SPEEDS = (0.15, 0.25)   # m/s, the range of the overshoot starts' rolling speed
 
 

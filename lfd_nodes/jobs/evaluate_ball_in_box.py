@@ -122,7 +122,7 @@ def run_evaluation(dataset_folder, results_dir, *, methods=METHODS, trials_per_p
     from lfd_nodes.bag.metadata import git_sha
     from lfd_nodes.eval import plots
     from lfd_nodes.eval.report import open_loop_query, targets, write_report
-    from lfd_nodes.eval.trials import TrialOutcome, evaluation_starts, method_statistics
+    from lfd_nodes.eval.trials import TrialOutcome, evaluation_starts, method_statistics, paired_comparison
     from lfd_nodes.jobs.learn import load_training_data, training_settings
     from lfd_nodes.learning.model_io import load_model
 
@@ -204,6 +204,9 @@ def run_evaluation(dataset_folder, results_dir, *, methods=METHODS, trials_per_p
         st.update(job_wall_s=js.get("job_wall_s"), real_time_factor=js.get("real_time_factor"), sim_s=js.get("sim_s"))
         method_stats[m] = st
 
+    paired = {m: paired_comparison(per_method["hmm_bic"], per_method[m], cap_s)
+              for m in per_method if m != "hmm_bic" and "hmm_bic" in per_method}
+
     # -- figures
     fig = {}
     if report is not None:
@@ -258,7 +261,8 @@ def run_evaluation(dataset_folder, results_dir, *, methods=METHODS, trials_per_p
             "sensitivity": [{k: v for k, v in s.items() if k != "bic"} for s in report["sensitivity"]],
             "models": {m: {"path": str(p), **infos.get(m, {})} for m, p in paths.items()},
             "physics_note": PHYSICS_NOTE},
-        "open_loop": open_loop, "methods": method_stats, "trials": per_method,
+        "open_loop": open_loop, "methods": method_stats, "paired_with_hmm_bic": paired,
+        "trials": per_method,
         "targets": targets(method_stats) if method_stats else [],
         "timing_s": {"learn": round(t_learn, 1), "trials": round(t_trials, 1),
                      "total": round(time.monotonic() - t0, 1)},
