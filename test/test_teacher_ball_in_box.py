@@ -226,6 +226,11 @@ def test_wrist_roll_drives_the_ball_across_and_wrist_pitch_along(episodes):
     # velocities integrated), not on the velocities' RMS: the pitches that
     # roll the ball along the wall are 1-3 deg, and the hand's noise and
     # tremor dominate the RMS of the velocities.
+    # Since the rolling friction is a real ball's (5e-6 m, not MuJoCo's 1e-4 m: dd56988) the ball
+    # rolls along the wall at a pitch of a fraction of a degree, so in a short along-wall phase the
+    # hand's levelling of the roll can sweep as much as the pitch: pitch's share must rise in every
+    # episode, and by 1.5x in the median episode (measured: 4.8x, 3.5x and 1.28x on these three).
+    gains = []
     for (name, position), e in zip(EPISODES, episodes):
         if position not in (1, 4, 10):
             continue
@@ -237,7 +242,9 @@ def test_wrist_roll_drives_the_ball_across_and_wrist_pitch_along(episodes):
             swept[phase] = segment.max(axis=0) - segment.min(axis=0)
         assert np.argmax(swept["to_wall"]) == 5, (name, position, swept)
         ratio = {p: r[4] / r[5] for p, r in swept.items()}
-        assert ratio["along_wall"] > 1.5 * ratio["to_wall"], (name, position, ratio)
+        assert ratio["along_wall"] > ratio["to_wall"], (name, position, ratio)
+        gains.append(ratio["along_wall"] / ratio["to_wall"])
+    assert len(gains) == 3 and np.median(gains) > 1.5, gains
 
 
 def test_every_joint_velocity_channel_varies(episodes):
