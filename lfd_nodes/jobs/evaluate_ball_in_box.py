@@ -61,6 +61,9 @@ ran at a real-time factor of 0.30–0.42 each (0.7–0.8 together), the random g
 at ≈ 1.3 — on this machine two lockstep graphs at once gained little over one — while an
 interrupted run earlier the same day had run two at once at 1.07–1.2 each. Since then the graphs
 start longest expected first (:func:`launch_order`); not yet timed.
+The hmm_bic graph alone on the same machine an hour later (``--methods hmm_bic --parallel 1``):
+RTF 0.95 against 0.41 two at once, with identical outcomes; ``--parallel 1`` is the better plan
+where two lockstep graphs at once do not gain.
 """
 from __future__ import annotations
 
