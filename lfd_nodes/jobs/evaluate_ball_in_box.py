@@ -98,9 +98,9 @@ EXPECTED_SIM_S_PER_TRIAL = {"random": 18.0, "rules": 8.0, "lwr": 4.9, "teacher":
 
 
 def launch_order(methods) -> list:
-    """``methods`` sorted longest expected first (ties and unknown methods keep their given order)."""
-    methods = list(methods)
-    return sorted(methods, key=lambda m: (-EXPECTED_SIM_S_PER_TRIAL.get(m, 0.0), methods.index(m)))
+    """``methods`` sorted longest expected first (the sort is stable: ties and unknown methods keep
+    their given order)."""
+    return sorted(methods, key=lambda m: -EXPECTED_SIM_S_PER_TRIAL.get(m, 0.0))
 
 
 PHYSICS_NOTE = (
