@@ -57,8 +57,8 @@ Measured on 2026-12-20, idle (dataset ``f0``, 56 trials per method = 30 trained 
 overshoot, ``/usr/bin/time -v scripts/lfd.sh ball_in_box --name f0 --seed 0 --reuse``): learning
 0.4 min, trials 62.9 min, 63.6 min in all, peak RSS 0.35 GB. Sim seconds per method: teacher 230,
 HMM BIC/2/8 154/163/188, GMM 232, LWR 276, rules 449, random 1010 (2 702 s). Two graphs at once
-ran at a real-time factor of 0.30–0.42 each (0.7–0.8 together), the random graph alone at the end
-at ≈ 1.3 — on this machine two lockstep graphs at once gained little over one — while an
+ran at a real-time factor of 0.30–0.42 each (0.6–0.8 together), the random graph, alone for most of its run
+at the end, at 0.55 over the whole run — on this machine two lockstep graphs at once gained little over one — while an
 interrupted run earlier the same day had run two at once at 1.07–1.2 each. Since then the graphs
 start longest expected first (:func:`launch_order`); not yet timed.
 The hmm_bic graph alone on the same machine an hour later (``--methods hmm_bic --parallel 1``):
