@@ -236,3 +236,58 @@ def test_bad_settings_and_datasets_fail_clearly(phases, tmp_path, capsys):
     assert main(["ball_in_box", str(tmp_path / "empty"), "--out", str(tmp_path / "y.npz")]) == 1
     assert "no *.mcap bags" in capsys.readouterr().err
     assert not (tmp_path / "x.npz").exists() and not (tmp_path / "y.npz").exists()
+
+
+# ----------------------------------------------------------------------------- BIC range at its edge
+def _clusters(n_clusters, seed=0):
+    """Well-separated 2-D clusters, one sequence: BIC falls until ``n_clusters`` states."""
+    rng = np.random.default_rng(seed)
+    centres = 6.0 * np.column_stack([np.cos(np.arange(n_clusters)), np.sin(np.arange(n_clusters))])
+    z = np.vstack([c + 0.3 * rng.normal(size=(60, 2)) for c in centres])
+    return z, np.array([len(z)])
+
+
+def test_bic_sweep_extends_a_range_whose_lowest_bic_is_at_its_top():
+    from lfd_nodes.jobs.learn import BIC_PATIENCE, bic_sweep
+
+    z, lengths = _clusters(5)
+    lines = []
+    best, rows = bic_sweep(z, lengths, (2, 3), seed=0, progress=lines.append, extend_to=12)
+    tried = [r["n_states"] for r in rows]
+    assert best.n_states == 5
+    # went on past 3, and stopped once the BIC_PATIENCE numbers past the lowest were both higher
+    assert tried == list(range(2, 5 + BIC_PATIENCE + 1))
+    assert all(r["bic"] > rows[tried.index(5)]["bic"] for r in rows if r["n_states"] > 5)
+    assert any("extending the range" in line for line in lines)
+
+
+def test_bic_sweep_keeps_to_the_range_without_a_cap_or_for_one_number():
+    from lfd_nodes.jobs.learn import bic_sweep
+
+    z, lengths = _clusters(5)
+    best, rows = bic_sweep(z, lengths, (2, 3), seed=0, progress=_quiet([]), extend_to=None)
+    assert [r["n_states"] for r in rows] == [2, 3] and best.n_states == 3
+    best, rows = bic_sweep(z, lengths, (2, 2), seed=0, progress=_quiet([]), extend_to=12)
+    assert [r["n_states"] for r in rows] == [2]
+    # an extension stops at the cap, and says the pick is there
+    lines = []
+    best, rows = bic_sweep(z, lengths, (2, 3), seed=0, progress=lines.append, extend_to=4)
+    assert [r["n_states"] for r in rows] == [2, 3, 4] and best.n_states == 4
+    assert any("at the cap 4" in line for line in lines)
+
+
+def test_learn_reports_an_extended_range(phases, tmp_path):
+    from lfd_nodes.jobs.learn import bic_range_note, format_summary
+
+    # the four phases want 4 states (as in the test above, raw commands): 3 is the range's top,
+    # so the sweep goes on to 4 and the two past it, and the pick is 4, not the range's 3
+    _, report = learn(phases, tmp_path / "x.npz", rig="ball_in_box", output_kind="velocity", k=2,
+                      output_cutoff_hz=None, n_states_range=(2, 3), states_cap=8, sensitivity=False,
+                      progress=_quiet([]))
+    assert [r["n_states"] for r in report["bic"]] == [2, 3, 4, 5, 6] and report["n_states"] == 4
+    assert report["provenance"]["config"]["n_states_range"] == [2, 3]
+    assert report["provenance"]["config"]["states_cap"] == 8
+    assert "extended from 2..3" in bic_range_note(report) and "extended from 2..3" in format_summary(report)
+    with pytest.raises(LearnError, match="states_cap"):
+        learn(phases, tmp_path / "y.npz", rig="ball_in_box", n_states_range=(2, 3), states_cap=0,
+              sensitivity=False, progress=_quiet([]))

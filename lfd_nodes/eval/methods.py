@@ -58,9 +58,12 @@ def actor_specs(name: str, model_path=None, *, teacher_params: dict | None = Non
     raise ValueError(f"unknown method {name!r}; known: {list(METHODS)}")
 
 
-def build_models(dataset_folder, models_dir, *, rig="ball_in_box", n_states_range=(2, 10), seed=0,
-                 split="train", sensitivity=True, fixed_states=(2, 8), progress=print):
-    """Learn every model of :data:`LEARNED` from one dataset; returns (paths, learn report, infos).
+def build_models(dataset_folder, models_dir, *, rig="ball_in_box", n_states_range=(2, 10), states_cap=20, seed=0,
+                 split="train", sensitivity=True, fixed_states=(2, 8), methods=None, progress=print):
+    """Learn the models of :data:`LEARNED` from one dataset; returns (paths, learn report, infos).
+
+    ``methods`` (names, None = all of :data:`LEARNED`) limits which are fitted; the HMM picked by
+    BIC is always learned, as it carries the selection every other model uses.
 
     The HMM picked by BIC comes from :func:`lfd_nodes.jobs.learn.learn` (its
     report carries the MI tables, MIFS-U iterations and BIC curve); the other
@@ -82,8 +85,9 @@ def build_models(dataset_folder, models_dir, *, rig="ball_in_box", n_states_rang
     models_dir.mkdir(parents=True, exist_ok=True)
     paths, infos = {}, {}
     t0 = time.monotonic()
+    wanted = set(LEARNED if methods is None else methods)
     model, report = learn(dataset_folder, models_dir / "hmm_bic.npz", rig=rig, n_states_range=n_states_range,
-                          seed=seed, split=split, sensitivity=sensitivity, progress=progress)
+                          states_cap=states_cap, seed=seed, split=split, sensitivity=sensitivity, progress=progress)
     paths["hmm_bic"] = models_dir / "hmm_bic.npz"
     infos["hmm_bic"] = {"n_states": int(model.n_states), "seconds": round(time.monotonic() - t0, 1)}
     data = load_training_data(dataset_folder, split=split, rig=rig, **training_settings(report))
@@ -106,13 +110,17 @@ def build_models(dataset_folder, models_dir, *, rig="ball_in_box", n_states_rang
 
     k = int(model.n_states)
     for n in fixed_states:
+        if f"hmm_{n}" not in wanted:
+            continue
         t = time.monotonic()
         hmm, (row,) = select_n_states_by_bic(z, data.lengths, [n], random_state=seed, **HMM_SETTINGS)
         save(f"hmm_{n}", hmm, n_states=n, bic=row.bic, log_likelihood=row.log_likelihood)
         infos[f"hmm_{n}"]["seconds"] = round(time.monotonic() - t, 1)
-    gmm = GaussianMixture(n_components=k, reg_covar=HMM_SETTINGS["reg_covar"], max_iter=HMM_SETTINGS["max_iter"],
-                          random_state=seed, n_init=HMM_SETTINGS["n_init"]).fit(z)
-    save("gmm", gmm, n_states=k, bic=float(gmm.bic(z)))
-    lwr = LocallyWeightedRegression(n_receptive_fields=k, random_state=seed).fit(z[:, :n_in], z[:, n_in:])
-    save("lwr", lwr, n_states=k)
+    if "gmm" in wanted:
+        gmm = GaussianMixture(n_components=k, reg_covar=HMM_SETTINGS["reg_covar"], max_iter=HMM_SETTINGS["max_iter"],
+                              random_state=seed, n_init=HMM_SETTINGS["n_init"]).fit(z)
+        save("gmm", gmm, n_states=k, bic=float(gmm.bic(z)))
+    if "lwr" in wanted:
+        lwr = LocallyWeightedRegression(n_receptive_fields=k, random_state=seed).fit(z[:, :n_in], z[:, n_in:])
+        save("lwr", lwr, n_states=k)
     return paths, report, infos

@@ -161,7 +161,7 @@ def write_report(summary: dict, path) -> Path:
     a("![clusters](torque_clusters.png)\n")
     a("## Model (thesis §4.3, Figs. 4.2–4.3)\n")
     picks = ", ".join(str(x.get("n_states")) for x in lr.get("sensitivity") or [])
-    a(f"BIC picks **{lr['n_states']} states** over {lr['bic_range']}; "
+    a(f"BIC picks **{lr['n_states']} states** over {lr['bic_range']}{lr.get('bic_range_note', '')}; "
       + (f"at 0.5x/2x the learning rate it picks {picks}.\n" if picks else
          "the 0.5x/2x learning-rate check was not run (--no-sensitivity).\n"))
     a("![BIC](bic.png) ![states](hmm_states.png) ![A](transition_matrix.png)\n")

@@ -2,13 +2,14 @@
 
 ``python -m lfd_nodes.jobs.evaluate_ball_in_box DATASET [--results results/ball_in_box]
 [--methods teacher,hmm_bic,...] [--trials-per-position 3] [--random 20] [--overshoot 6] [--cap 20]
-[--parallel 2]``
+[--parallel 1] [--states 2:10] [--states-cap 20]``
 
 :func:`run_evaluation` (what the lead's ``lfd_nodes.jobs.ball_in_box.main``
 calls after recording or reusing the dataset):
 
 1. models (:func:`lfd_nodes.eval.methods.build_models`): HMM + GMRa by BIC
-   over 2..10 states (with the 0.5x/2x rate check), HMM with 2 and 8 states,
+   over 2..10 states, extended up to 20 when the lowest BIC is at 10 (:func:`lfd_nodes.jobs.learn.bic_sweep`;
+   with the 0.5x/2x rate check), HMM with 2 and 8 states,
    GMM + GMR and LWR with the BIC pick's size, all on the ``train`` split;
 2. open-loop query data: every learned model on the inputs of the ``query``
    bags, against their recorded commands (:func:`lfd_nodes.eval.report.open_loop_query`);
@@ -81,6 +82,7 @@ import numpy as np
 from lfd_nodes.eval.report import json_default
 from lfd_nodes.jobs.parallel import run_processes
 from lfd_nodes.eval.methods import LABELS, LEARNED, METHODS
+from lfd_nodes.jobs.learn import DEFAULT_STATES_CAP
 
 DEFAULT_CAP_S = 20.0
 TRIAL_SEED = 5000
@@ -88,6 +90,11 @@ TRIAL_SEED = 5000
 # 6 = 3 from each side, which adds 6 x 8 trials (≈ 12 % of the job's trials) to test the recovery of
 # thesis §4.3.3.2 — the learned policy's own trials never passed the hole (session-7 measurement).
 DEFAULT_OVERSHOOT = 6
+# Trial graphs run one at a time by default. Measured on this 2-core machine on 2026-12-20: the
+# hmm_bic graph alone ran at a real-time factor of 0.95, two graphs at once at 0.30-0.42 each
+# (0.6-0.8 together): a lockstep graph at 1 kHz is a chain of processes waking each other, and two
+# such chains on two cores (with DDS's own threads) lose more to contention than they gain.
+DEFAULT_PARALLEL = 1
 # Launch order of the trial graphs, longest expected first (the classic longest-processing-time rule),
 # so the two lanes stay busy to the end instead of one long method running alone last with a core idle.
 # Expected sim seconds per trial, measured on f0 on 2026-12-20 (56 trials each, cap 20 s): random
@@ -119,14 +126,15 @@ def _domain_base() -> int:
 
 def run_evaluation(dataset_folder, results_dir, *, methods=METHODS, trials_per_position=3, n_random=20,
                    n_overshoot=DEFAULT_OVERSHOOT,
-                   cap_s=DEFAULT_CAP_S, parallel=2, n_states_range=(2, 10), sensitivity=True, seed=TRIAL_SEED,
+                   cap_s=DEFAULT_CAP_S, parallel=DEFAULT_PARALLEL, n_states_range=(2, 10),
+                   states_cap=DEFAULT_STATES_CAP, sensitivity=True, seed=TRIAL_SEED,
                    split="train", command="", progress=print) -> dict:
     """The whole evaluation; returns the summary dict (also written to ``summary.json``)."""
     from lfd_nodes.bag.metadata import git_sha
     from lfd_nodes.eval import plots
     from lfd_nodes.eval.report import open_loop_query, targets, write_report
     from lfd_nodes.eval.trials import TrialOutcome, evaluation_starts, method_statistics, paired_comparison
-    from lfd_nodes.jobs.learn import load_training_data, training_settings
+    from lfd_nodes.jobs.learn import bic_range_note, load_training_data, training_settings
     from lfd_nodes.learning.model_io import load_model
 
     sha = git_sha()   # read at the start: a commit made during an hour-long run is not the code that ran it
@@ -137,7 +145,8 @@ def run_evaluation(dataset_folder, results_dir, *, methods=METHODS, trials_per_p
     paths, report, infos = {}, None, {}
     if any(m in LEARNED for m in methods):
         paths, report, infos = build_models_progress(dataset_folder, results / "models", n_states_range,
-                                                     sensitivity, split, progress)
+                                                     sensitivity, split, progress, states_cap=states_cap,
+                                                     methods=[m for m in methods if m in LEARNED])
     t_learn = time.monotonic() - t0
 
     # -- open-loop query data
@@ -261,6 +270,7 @@ def run_evaluation(dataset_folder, results_dir, *, methods=METHODS, trials_per_p
             "mi_table": report["selection"]["mi_table"], "mifs_steps": report["selection"]["steps"],
             "n_states": report["n_states"], "bic": report["bic"],
             "bic_range": f"{report['bic'][0]['n_states']}..{report['bic'][-1]['n_states']}",
+            "bic_range_note": bic_range_note(report),
             "sensitivity": [{k: v for k, v in s.items() if k != "bic"} for s in report["sensitivity"]],
             "models": {m: {"path": str(p), **infos.get(m, {})} for m, p in paths.items()},
             "physics_note": PHYSICS_NOTE},
@@ -320,11 +330,12 @@ def _split(path) -> str:
     return open_bag(path).metadata.get("lfd_demo", {}).get("split", "")
 
 
-def build_models_progress(dataset_folder, models_dir, n_states_range, sensitivity, split, progress):
+def build_models_progress(dataset_folder, models_dir, n_states_range, sensitivity, split, progress, *,
+                          states_cap=DEFAULT_STATES_CAP, methods=None):
     from lfd_nodes.eval.methods import build_models
 
-    return build_models(dataset_folder, models_dir, n_states_range=n_states_range, sensitivity=sensitivity,
-                        split=split, progress=progress)
+    return build_models(dataset_folder, models_dir, n_states_range=n_states_range, states_cap=states_cap,
+                        sensitivity=sensitivity, split=split, methods=methods, progress=progress)
 
 
 def _streams_figure(ol, query_bag, trials_dir, idx, path):
@@ -366,8 +377,12 @@ def main(argv=None) -> int:
     ap.add_argument("--overshoot", type=int, default=DEFAULT_OVERSHOOT,
                     help="overshoot starts: the ball sent rolling past the hole (eval.trials.evaluation_starts)")
     ap.add_argument("--cap", type=float, default=DEFAULT_CAP_S)
-    ap.add_argument("--parallel", type=int, default=2)
+    ap.add_argument("--parallel", type=int, default=DEFAULT_PARALLEL,
+                    help=f"trial graphs at once (default {DEFAULT_PARALLEL}; see DEFAULT_PARALLEL)")
     ap.add_argument("--states", default="2:10")
+    ap.add_argument("--states-cap", type=int, default=DEFAULT_STATES_CAP,
+                    help=f"extend the BIC sweep up to this many states when its lowest BIC is at the top of "
+                         f"--states (default {DEFAULT_STATES_CAP}; 0 = keep to --states)")
     ap.add_argument("--split", default="train")
     ap.add_argument("--no-sensitivity", action="store_true")
     a = ap.parse_args(argv)
@@ -379,6 +394,7 @@ def main(argv=None) -> int:
         return 2
     s = run_evaluation(a.dataset, a.results, methods=methods, trials_per_position=a.trials_per_position,
                        n_random=a.random, n_overshoot=a.overshoot, cap_s=a.cap, parallel=a.parallel, n_states_range=(lo, hi),
+                       states_cap=a.states_cap or None,
                        sensitivity=not a.no_sensitivity, split=None if a.split == "all" else a.split,
                        command="python -m lfd_nodes.jobs.evaluate_ball_in_box " + " ".join(argv or sys.argv[1:]))
     for m, st in s["methods"].items():

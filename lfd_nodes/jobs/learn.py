@@ -46,6 +46,24 @@ Default **50 Hz** (a 20 ms learning period, the mean of 20 samples of the
   At 1 kHz the same sweep would take 20× longer and BIC would see 20× as
   many (strongly correlated) samples, which inflates the number of states.
 
+Numbers of states: a minimum at the range's edge is not a minimum
+-----------------------------------------------------------------
+The thesis's BIC curve (Fig. 4.2) has its minimum inside the range tried (5
+states). On every ball-in-box dataset recorded here the lowest BIC over the
+default 2..10 lay at 10, the top (f0, f1, f2, 2026-12-20): the curve was still
+falling, so "the BIC pick" was the range's choice, not the criterion's. CHOICE
+(2026-12-20): when the lowest BIC is at the top of a range of more than one
+number, :func:`bic_sweep` goes on one state at a time until the
+:data:`BIC_PATIENCE` = 2 numbers past the lowest are both higher (BIC on
+these data is not monotone: on f0, 9 states scored above 8 and 10) or the cap
+``states_cap`` = :data:`DEFAULT_STATES_CAP` = 20 (twice the range's top) is
+reached; the report names the extension, and a pick at the cap is flagged.
+The rule is the textbook reading of a model-selection criterion and was chosen
+for that reason; known when it was chosen: one offline run on dataset f2
+(``bench/offline_ball_in_box.py --states 2:16``) picked 16 and reproduced
+better than the pick at 10. ``--states N`` (one number) and ``states_cap=None``
+keep to the range.
+
 Outputs: the intended pose (the default, ``output_kind="pose"``)
 -----------------------------------------------------------------
 The thesis's outputs are the joint velocities ω (§4.3.3.1), and its robot
@@ -117,6 +135,10 @@ DEFAULT_RATE_HZ = 50.0
 DEFAULT_OUTPUT_CUTOFF_HZ = 1.5
 OUTPUT_FILTER_ORDER = 2
 DEFAULT_STATES = (2, 10)
+#: Highest number of states a sweep is extended to when its lowest BIC lies at the range's top.
+DEFAULT_STATES_CAP = 20
+#: Numbers of states past the lowest BIC that must all be higher before an extended sweep stops.
+BIC_PATIENCE = 2
 #: What the model outputs; see "Outputs: the intended pose" in the module notes.
 OUTPUT_KINDS = ("velocity", "pose")
 DEFAULT_OUTPUT_KIND = "pose"
@@ -328,11 +350,18 @@ def model_columns(dataset, selected):
     return np.hstack([dataset.inputs[:, list(selected)], dataset.outputs])
 
 
-def bic_sweep(z, lengths, n_states_range, *, seed, progress, tag=""):
-    """Fit one HMM per number of states; returns (best model, rows as dicts)."""
+def bic_sweep(z, lengths, n_states_range, *, seed, progress, tag="", extend_to=None):
+    """Fit one HMM per number of states; returns (best model, rows as dicts).
+
+    ``extend_to`` (int or None): when the lowest BIC lies at the top of a range with more than one
+    number of states, the sweep goes on one state at a time until :data:`BIC_PATIENCE` numbers past
+    the lowest are all higher, or ``extend_to`` is reached (module notes, "Numbers of states").
+    """
     lo, hi = n_states_range
     rows, best, best_bic = [], None, np.inf
-    for n_states in range(lo, hi + 1):
+
+    def fit(n_states):
+        nonlocal best, best_bic
         t0 = time.monotonic()
         model, (row,) = select_n_states_by_bic(z, lengths, [n_states], random_state=seed, **HMM_SETTINGS)
         seconds = time.monotonic() - t0
@@ -342,6 +371,17 @@ def bic_sweep(z, lengths, n_states_range, *, seed, progress, tag=""):
                  f"{model.n_iter_:3d} iterations{'' if row.converged else ' (not converged)'}  {seconds:6.1f} s")
         if row.bic < best_bic:
             best, best_bic = model, row.bic
+
+    for n_states in range(lo, hi + 1):
+        fit(n_states)
+    if extend_to is not None and lo < hi and best.n_states == hi and extend_to > hi:
+        progress(f"{tag}the lowest BIC is at the top of {lo}..{hi}: extending the range (up to {extend_to})")
+        n_states = hi
+        while n_states < extend_to and n_states - best.n_states < BIC_PATIENCE:
+            n_states += 1
+            fit(n_states)
+        if best.n_states == n_states:
+            progress(f"{tag}the lowest BIC is at the cap {extend_to}: the curve's minimum may lie above it")
     return best, rows
 
 
@@ -371,6 +411,7 @@ def _sha256(path) -> str:
 
 # ----------------------------------------------------------------------------- the job
 def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_range=DEFAULT_STATES,
+          states_cap=DEFAULT_STATES_CAP,
           selection="mifs_u", k=3, phi=0.4, seed=0, split="train", inputs=topics.FT_COMPENSATED,
           outputs=topics.JOINT_COMMAND, decimation="mean", output_cutoff_hz=DEFAULT_OUTPUT_CUTOFF_HZ,
           output_kind=DEFAULT_OUTPUT_KIND, pose_lead_s=DEFAULT_POSE_LEAD_S, rate_window_s=DEFAULT_RATE_WINDOW_S,
@@ -388,6 +429,9 @@ def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_ra
         Learning rate [Hz].
     n_states_range : (int, int)
         Smallest and largest number of states tried (inclusive).
+    states_cap : int or None
+        When the lowest BIC lies at the top of ``n_states_range``, the sweep is extended up to this
+        number (:func:`bic_sweep`); None keeps to the range.
     selection : {"mifs_u", "threshold"}
         Algorithm 1 with ``k`` inputs, or Algorithm 2 with threshold ``phi``.
     k : int
@@ -452,7 +496,9 @@ def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_ra
     progress("selected inputs: " + ", ".join(f"{names[i]} (MI {plain_mi[i]:.3f} nats)" for i in selected))
 
     z, mean, scale = standardise(model_columns(data, selected))
-    model, bic_rows = bic_sweep(z, data.lengths, n_states_range, seed=seed, progress=progress)
+    if states_cap is not None and not (isinstance(states_cap, int) and states_cap >= 1):
+        raise LearnError(f"states_cap {states_cap!r} must be an int >= 1, or None to keep to the range")
+    model, bic_rows = bic_sweep(z, data.lengths, n_states_range, seed=seed, progress=progress, extend_to=states_cap)
     n_states = int(model.n_states)
     progress(f"BIC pick: {n_states} states")
 
@@ -465,7 +511,7 @@ def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_ra
                 other = load_training_data(folder, rate_hz=rate, **load)
                 z_other, _, _ = standardise(model_columns(other, selected))
                 best, rows = bic_sweep(z_other, other.lengths, n_states_range, seed=seed, progress=progress,
-                                       tag=f"[{rate:g} Hz] ")
+                                       tag=f"[{rate:g} Hz] ", extend_to=states_cap)
                 entry.update(n_states=int(best.n_states), n_samples=other.n_samples, bic=rows)
             except (DatasetError, LearningError) as exc:
                 entry.update(n_states=None, error=str(exc))
@@ -473,7 +519,7 @@ def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_ra
             checks.append(entry)
 
     config = {"rig": rig, "dataset": str(folder), "rate_hz": data.rate_hz, "n_states_range": list(n_states_range),
-              "selection": selection, "k": k if selection == "mifs_u" else None,
+              "states_cap": states_cap, "selection": selection, "k": k if selection == "mifs_u" else None,
               "phi": phi if selection == "threshold" else None, "seed": seed, "split": split,
               "inputs": inputs, "outputs": outputs, "decimation": decimation, "hmm": HMM_SETTINGS,
               "output_cutoff_hz": output_cutoff_hz, "output_kind": output_kind,
@@ -531,6 +577,19 @@ def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_ra
 
 
 # ----------------------------------------------------------------------------- command line
+def bic_range_note(report) -> str:
+    """``""``, or why the states tried go past the range asked for (an extended sweep)."""
+    cfg = (report.get("provenance") or {}).get("config") or {}
+    asked = cfg.get("n_states_range")
+    tried = report["bic"][-1]["n_states"]
+    if not asked or tried <= asked[1]:
+        return ""
+    note = f", extended from {asked[0]}..{asked[1]}: its lowest BIC was at {asked[1]}"
+    if report["n_states"] == tried and tried == cfg.get("states_cap"):
+        note += f"; the pick is at the cap {tried}"
+    return note
+
+
 def format_summary(report) -> str:
     """The CLI's summary: selected inputs with their MI, the BIC pick, the model path."""
     sel = report["selection"]
@@ -545,7 +604,7 @@ def format_summary(report) -> str:
         lines.append(f"  {name:3s} I(x;Y) = {mi[name]:.3f} nats, {at_pick[name]:.3f} when chosen")
     best = min(report["bic"], key=lambda r: r["bic"])
     lines.append(f"BIC pick: {report['n_states']} states (BIC {best['bic']:.1f}; tried "
-                 f"{report['bic'][0]['n_states']}..{report['bic'][-1]['n_states']})")
+                 f"{report['bic'][0]['n_states']}..{report['bic'][-1]['n_states']}{bic_range_note(report)})")
     for check in report["sensitivity"]:
         lines.append(f"  at {check['rate_hz']:g} Hz: " + (f"{check['n_states']} states" if check["n_states"]
                                                           else f"failed ({check.get('error')})"))
@@ -560,6 +619,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="model file (default models/<rig>/<dataset name>.npz in the checkout)")
     ap.add_argument("--rate", type=float, default=DEFAULT_RATE_HZ, help=f"learning rate, Hz (default {DEFAULT_RATE_HZ:g})")
     ap.add_argument("--states", default=f"{DEFAULT_STATES[0]}:{DEFAULT_STATES[1]}", help="numbers of states tried, MIN:MAX")
+    ap.add_argument("--states-cap", type=int, default=DEFAULT_STATES_CAP,
+                    help=f"extend the sweep up to this many states when the lowest BIC is at MAX (default "
+                         f"{DEFAULT_STATES_CAP}; 0 = keep to MIN:MAX)")
     ap.add_argument("--selection", choices=SELECTIONS, default="mifs_u")
     ap.add_argument("--k", type=int, default=3, help="inputs kept by MIFS-U (Algorithm 1)")
     ap.add_argument("--phi", type=float, default=0.4, help="threshold of Algorithm 2")
@@ -582,7 +644,8 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     out = a.out or default_model_path(a.rig, a.dataset)
     try:
-        _, report = learn(a.dataset, out, rig=a.rig, rate_hz=a.rate, n_states_range=a.states, selection=a.selection,
+        _, report = learn(a.dataset, out, rig=a.rig, rate_hz=a.rate, n_states_range=a.states,
+                          states_cap=a.states_cap or None, selection=a.selection,
                           k=a.k, phi=a.phi, seed=a.seed, split=a.split, inputs=a.inputs, outputs=a.outputs,
                           output_cutoff_hz=a.output_cutoff or None, output_kind=a.output_kind,
                           pose_lead_s=a.pose_lead, rate_window_s=a.rate_window or None,

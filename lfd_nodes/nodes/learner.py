@@ -31,7 +31,7 @@ from std_srvs.srv import Trigger
 from lfd_nodes import topics
 from lfd_nodes.bag.dataset import DatasetError
 from lfd_nodes.jobs.learn import (DEFAULT_OUTPUT_CUTOFF_HZ, DEFAULT_OUTPUT_KIND, DEFAULT_POSE_LEAD_S,
-                                  DEFAULT_RATE_HZ, DEFAULT_STATES, check_settings,
+                                  DEFAULT_RATE_HZ, DEFAULT_STATES, DEFAULT_STATES_CAP, check_settings,
                                   default_model_path, learn, parse_states)
 from lfd_nodes.learning.errors import LearningError
 from lfd_nodes.nodes import qos
@@ -59,6 +59,7 @@ class LearnerParams:
     output_cutoff_hz: float | None = DEFAULT_OUTPUT_CUTOFF_HZ
     output_kind: str = DEFAULT_OUTPUT_KIND
     pose_lead_s: float = DEFAULT_POSE_LEAD_S
+    states_cap: int | None = DEFAULT_STATES_CAP
 
     def model_path(self) -> Path:
         """``out``, or ``models/<rig>/<dataset name>.npz`` in the checkout."""
@@ -85,11 +86,14 @@ def validate_params(raw: dict) -> LearnerParams:
     except (TypeError, ValueError):
         raise ValueError(f"pose_lead_s {raw.get('pose_lead_s')!r} must be a number of s") from None
     check_settings(rate_hz, raw["selection"], int(raw["k"]), phi, cutoff, kind, lead)
+    cap = raw.get("states_cap", DEFAULT_STATES_CAP)
+    if not isinstance(cap, int) or isinstance(cap, bool) or cap < 0:
+        raise ValueError(f"states_cap {cap!r} must be an int >= 0 (0 = keep to the range)")
     return LearnerParams(rig=raw["rig"], dataset=raw["dataset"], out=raw["out"], rate_hz=rate_hz, states=states,
                          selection=raw["selection"], k=int(raw["k"]), phi=phi, seed=int(raw["seed"]),
                          split=raw["split"], inputs=raw["inputs"], outputs=raw["outputs"],
                          sensitivity=bool(raw["sensitivity"]), output_cutoff_hz=cutoff, output_kind=kind,
-                         pose_lead_s=lead)
+                         pose_lead_s=lead, states_cap=cap or None)
 
 
 class LearnerNode(Node):
@@ -103,6 +107,9 @@ class LearnerNode(Node):
         self.declare_parameter("rate_hz", DEFAULT_RATE_HZ, d(description="learning rate, Hz", **number))
         self.declare_parameter("states", f"{DEFAULT_STATES[0]}:{DEFAULT_STATES[1]}",
                                d(description="numbers of HMM states tried, MIN:MAX"))
+        self.declare_parameter("states_cap", DEFAULT_STATES_CAP,
+                               d(description="extend the sweep up to this many states when the lowest BIC is "
+                                             "at MAX (0 = keep to MIN:MAX)"))
         self.declare_parameter("selection", "mifs_u", d(description="mifs_u (k inputs) | threshold (phi)"))
         self.declare_parameter("k", 3, d(description="inputs kept by MIFS-U"))
         self.declare_parameter("phi", 0.4, d(description="threshold of Algorithm 2", **number))
@@ -118,7 +125,7 @@ class LearnerNode(Node):
         self.declare_parameter("pose_lead_s", DEFAULT_POSE_LEAD_S,
                                d(description="s, how far ahead the demonstrated pose is taken", **number))
         names = ("rig", "dataset", "out", "rate_hz", "states", "selection", "k", "phi", "seed", "split",
-                 "inputs", "outputs", "sensitivity", "output_cutoff_hz", "output_kind", "pose_lead_s")
+                 "inputs", "outputs", "sensitivity", "output_cutoff_hz", "output_kind", "pose_lead_s", "states_cap")
         self.params = validate_params({n: self.get_parameter(n).value for n in names})
         self.loop = NodeLoop(self)
         self.pub = self.create_publisher(String, MODEL_TOPIC, qos.LATCHED)
@@ -137,7 +144,7 @@ class LearnerNode(Node):
                               selection=p.selection, k=p.k, phi=p.phi, seed=p.seed, split=p.split,
                               inputs=p.inputs, outputs=p.outputs, sensitivity=p.sensitivity,
                               output_cutoff_hz=p.output_cutoff_hz, output_kind=p.output_kind,
-                              pose_lead_s=p.pose_lead_s, progress=log.info)
+                              pose_lead_s=p.pose_lead_s, states_cap=p.states_cap, progress=log.info)
         except (DatasetError, LearningError, OSError) as exc:
             log.error(f"learning failed: {exc}")
             response.success, response.message = False, str(exc)
