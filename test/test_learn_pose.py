@@ -147,3 +147,20 @@ def test_output_joints_keep_those_columns_and_the_policy_commands_the_others_zer
     assert policy.spec.outputs == ("joint_6",)
     outs = np.array([policy.update(1_000_000_000 + k * DT, np.full(6, 0.1)) for k in range(100)])
     assert not outs[:, :5].any() and outs[20:, 5].any()
+
+
+def test_open_loop_query_compares_a_pose_model_with_the_pose_it_was_fitted_to(tmp_path):
+    """eval.report.open_loop_query on a training bag: the learned pose against the bag's joint
+    angles since its start, the model's lead ahead (what the model was fitted to)."""
+    from lfd_nodes.eval.report import open_loop_query
+
+    data = _phases(tmp_path)
+    path = tmp_path / "pose.npz"
+    learn(data, path, rig="ball_in_box", n_states_range=(2, 2), k=6, sensitivity=False, output_kind="pose",
+          progress=lambda line: None)
+    r = open_loop_query(path, data / "demo_000.mcap")
+    assert r["intended_kind"] == "pose_lead_rad" and r["n"] > 100
+    assert len(r["rmse_intended"]) == 6 and r["pose"].shape == r["intended"].shape == (r["n"], 6)
+    # joint_6's pose follows Ty: the learned pose follows the demonstrated one
+    assert r["correlation_intended"][5] > 0.8
+    assert r["rmse_intended"][5] < 0.3 * np.ptp(r["intended"][:, 5])

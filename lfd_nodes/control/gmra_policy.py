@@ -445,6 +445,13 @@ class GMRaPolicy:
         """The held command, rad/s, shape (len(joint_names),)."""
         return self._held.copy()
 
+    @property
+    def target(self):
+        """Pose outputs: the learned pose of the last model step (rad, since the episode's start,
+        one per ``spec.outputs``), which the servo drives to; None for a velocity model or before
+        the first step."""
+        return None if self._target is None else np.array(self._target, dtype=float)
+
     def update(self, stamp_ns: int, wrench) -> np.ndarray:
         """Take one control-rate sample and return the command for its tick.
 

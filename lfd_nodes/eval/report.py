@@ -33,11 +33,17 @@ def open_loop_query(model_path, bag_path) -> dict:
 
     Returns per-joint RMSE (rad/s) and correlation between the policy's
     output and the recorded command, over the demonstration, and the series
-    (at the learning rate) for the streams figure. When the model learned
-    the intended motion (header ``output_filter``), also ``rmse_intended``
-    and ``correlation_intended``: against the recorded command sampled the
-    same way and low-passed with the learner's filter
-    (:func:`lfd_nodes.jobs.learn.intended_motion`), what the model was fitted to.
+    (at the learning rate) for the streams figure. Also ``rmse_intended`` and
+    ``correlation_intended``, against what the model was fitted to
+    (``intended_kind`` says which):
+
+    - a pose model (header ``output_kind`` ``"pose"``): its learned pose
+      (:attr:`GMRaPolicy.target`) against the demonstration's measured joint angles
+      since its start ``output_lead_s`` ahead (:func:`lfd_nodes.jobs.learn.pose_lead`), rad. Its
+      velocity in open loop servoes the policy's own integrated command, which drifts from the
+      demonstrated arm with no arm to close the loop, so the velocity comparison says little;
+    - a velocity model with ``output_filter``: against the recorded command sampled the
+      same way and low-passed with the learner's filter (:func:`lfd_nodes.jobs.learn.intended_motion`), rad/s.
     """
     from lfd_nodes.jobs.learn import intended_motion
     from lfd_nodes.learning.model_io import load_model
@@ -45,11 +51,13 @@ def open_loop_query(model_path, bag_path) -> dict:
     from lfd_nodes.control.gmra_policy import GMRaPolicy
     from lfd_nodes.sim.arm import ArmParams
 
+    from lfd_nodes import topics
+
     policy = GMRaPolicy.from_file(model_path, velocity_limits=ArmParams().velocity_limits)
     ws, wrench, _ = read_wrench(bag_path, "/ft_sensor/compensated")
     cs, _, _, cmd_vel, _ = read_joint_states(bag_path, "/robot/joint_command")
     index = {int(s): i for i, s in enumerate(cs)}
-    out, rec, t = [], [], []
+    out, rec, t, pose = [], [], [], []
     for s, w in zip(ws, wrench):
         y = policy.update(int(s), w)
         i = index.get(int(s))
@@ -57,22 +65,38 @@ def open_loop_query(model_path, bag_path) -> dict:
             out.append(y)
             rec.append(cmd_vel[i])
             t.append(int(s))
+            pose.append(policy.target)
     out, rec = np.asarray(out), np.asarray(rec)
 
-    def compare(ref):
-        rmse = np.sqrt(np.mean((out - ref) ** 2, axis=0))
-        corr = [float(np.corrcoef(out[:, j], ref[:, j])[0, 1]) if out[:, j].std() > 0 and ref[:, j].std() > 0
-                else math.nan for j in range(out.shape[1])]
+    def compare(pred, ref):
+        rmse = np.sqrt(np.mean((pred - ref) ** 2, axis=0))
+        corr = [float(np.corrcoef(pred[:, j], ref[:, j])[0, 1]) if pred[:, j].std() > 0 and ref[:, j].std() > 0
+                else math.nan for j in range(pred.shape[1])]
         return rmse.round(4).tolist(), [round(c, 3) for c in corr]
 
-    rmse, corr = compare(rec)
+    rmse, corr = compare(out, rec)
     result = {"bag": Path(bag_path).name, "n": int(len(t)), "rmse": rmse, "correlation": corr,
               "t_ns": t, "policy": out, "recorded": rec}
-    filt = (load_model(model_path).header_extra_ or {}).get("output_filter")
-    if filt and len(t):
+    extra = load_model(model_path).header_extra_ or {}
+    filt = extra.get("output_filter")
+    if policy.spec.output_kind == "pose" and len(t) and all(p is not None for p in pose):
+        js, names, q, _, _ = read_joint_states(bag_path, "/" + topics.JOINT_STATES)
+        cols = [names.index(j) for j in policy.spec.outputs]
+        lead_ns = float(extra.get("output_lead_s") or 0.0) * 1e9
+        tq = (js - js[0]).astype(float)
+        at = np.asarray(t, dtype=float) - js[0] + lead_ns
+        demo = np.column_stack([np.interp(at, tq, q[:, c] - q[0, c]) for c in cols])   # held after the end
+        full = np.zeros_like(out)
+        full[:, [policy.joint_names.index(j) for j in policy.spec.outputs]] = np.asarray(pose)
+        ref = np.zeros_like(out)
+        ref[:, [policy.joint_names.index(j) for j in policy.spec.outputs]] = demo
+        result["rmse_intended"], result["correlation_intended"] = compare(full, ref)
+        result["intended"], result["intended_kind"] = ref, "pose_lead_rad"
+        result["pose"] = full
+    elif filt and len(t):
         intended = intended_motion(rec, np.array([len(rec)]), policy.spec.learning_rate_hz, filt["cutoff_hz"])
-        result["rmse_intended"], result["correlation_intended"] = compare(intended)
-        result["intended"] = intended
+        result["rmse_intended"], result["correlation_intended"] = compare(out, intended)
+        result["intended"], result["intended_kind"] = intended, "velocity_lowpassed_rad_s"
     return result
 
 
@@ -166,10 +190,15 @@ def write_report(summary: dict, path) -> Path:
          "the 0.5x/2x learning-rate check was not run (--no-sensitivity).\n"))
     a("![BIC](bic.png) ![states](hmm_states.png) ![A](transition_matrix.png)\n")
     a("## Open-loop query data (held-out demonstrations)\n")
-    a("Against the recorded commands, and (intended) against the same commands low-passed as the learner "
-      "filtered its training outputs (what the model was fitted to; jobs/learn.py, 'Outputs').\n")
-    a("| method | bags | RMSE joint_5 / joint_6 [rad/s] (median over bags) | correlation joint_5 / joint_6 | "
-      "RMSE (intended) | correlation (intended) |")
+    a("Each learned model on a held-out demonstration's compensated wrench, without the arm (open loop). "
+      "Velocity: the policy's command against the recorded command [rad/s]; a pose model's command servoes "
+      "its own integrated command, which drifts from the demonstrated arm when nothing closes the loop, so "
+      "this column says little for it. Fitted: against what the model was fitted to (jobs/learn.py, "
+      "'Outputs') — a pose model's learned pose against the demonstration's joint angles since its start "
+      "0.4 s ahead [rad]; a velocity model's command against the recorded command low-passed as the learner "
+      "filtered it [rad/s].\n")
+    a("| method | bags | velocity RMSE joint_5 / joint_6 (median over bags) | velocity correlation joint_5 / "
+      "joint_6 | fitted RMSE | fitted correlation |")
     a("|---|---|---|---|---|---|")
     for m, q in s.get("open_loop", {}).items():
         a(f"| {LABELS.get(m, m)} | {q['n_bags']} | {q['rmse_j5']} / {q['rmse_j6']} | {q['corr_j5']} / {q['corr_j6']} | "
