@@ -161,11 +161,13 @@ def run_evaluation(dataset_folder, results_dir, *, methods=METHODS, trials_per_p
             open_loop[m] = {"n_bags": len(rows), "rmse_j5": med("rmse", 4), "rmse_j6": med("rmse", 5),
                             "corr_j5": med("correlation", 4), "corr_j6": med("correlation", 5),
                             "per_bag": [{k: r[k] for k in ("bag", "n", "rmse", "correlation", "rmse_intended",
-                                                           "correlation_intended") if k in r} for r in rows]}
+                                                           "correlation_intended", "intended_kind") if k in r}
+                                        for r in rows]}
             if all("rmse_intended" in r for r in rows):
                 open_loop[m].update(rmse_int_j5=med("rmse_intended", 4), rmse_int_j6=med("rmse_intended", 5),
                                     corr_int_j5=med("correlation_intended", 4),
-                                    corr_int_j6=med("correlation_intended", 5))
+                                    corr_int_j6=med("correlation_intended", 5),
+                                    fitted_kind=rows[0].get("intended_kind"))
     if not query_bags:
         notes.append("the dataset has no query-split bags: no open-loop query evaluation")
 
