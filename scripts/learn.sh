@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Learn a model from a dataset folder of demonstration bags.
-#   scripts/learn.sh <rig> <dataset> [--out models/<rig>/<name>.npz] [--rate HZ] [--states 2:10]
+#   scripts/learn.sh <rig> <dataset> [--out models/<rig>/<name>.npz] [--rate HZ] [--states 2:10] [--states-cap 20]
 #                    [--selection mifs_u|threshold] [--k 3] [--phi 0.4] [--seed 0] [--no-sensitivity]
 # Prints one line per fitted number of states, then the selected inputs with
 # their mutual information, the BIC pick and the model path. Paths are

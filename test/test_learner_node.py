@@ -94,3 +94,18 @@ def test_parameters_choose_the_output_kind_and_refuse_an_unknown_one():
         validate_params(dict(raw, output_kind="speed"))
     with pytest.raises(ValueError, match="pose_lead_s"):
         validate_params(dict(raw, pose_lead_s="soon"))
+
+
+def test_parameter_states_cap_extends_or_keeps_the_range():
+    from lfd_nodes.jobs.learn import DEFAULT_STATES_CAP
+    from lfd_nodes.nodes.learner import validate_params
+
+    raw = {"rig": "ball_in_box", "dataset": "d", "out": "", "rate_hz": 50, "states": "2:10",
+           "selection": "mifs_u", "k": 3, "phi": 0.4, "seed": 0, "split": "train", "inputs": "a",
+           "outputs": "b", "sensitivity": False}
+    assert validate_params(raw).states_cap == DEFAULT_STATES_CAP
+    assert validate_params(dict(raw, states_cap=0)).states_cap is None
+    assert validate_params(dict(raw, states_cap=14)).states_cap == 14
+    for bad in (-1, "20", True):
+        with pytest.raises(ValueError, match="states_cap"):
+            validate_params(dict(raw, states_cap=bad))
