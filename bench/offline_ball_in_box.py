@@ -1,7 +1,7 @@
 """Learn a ball-in-box model with the real learner and run it in the in-process loop (no ROS).
 
 ``.venv/bin/python bench/offline_ball_in_box.py data/ball_in_box/t0 [--model FILE] [--random 20] [--overshoot 0] [--cap 20]
-[--jobs 2] [--output-kind pose|velocity] [--rate-window 0.2|0] [--k 4] [--states 2:10] [--pose-lead 0.4]
+[--jobs 2] [--output-kind pose|velocity] [--rate-window 0.2|0] [--k 4] [--states 2:10] [--states-cap 20|0] [--pose-lead 0.4]
 [--output-joints joint_5,joint_6] [--policy rules]``
 
 The learner is :func:`lfd_nodes.jobs.learn.learn` (or ``--model`` reuses a file), the policy
@@ -63,6 +63,9 @@ def main(argv=None) -> int:
     ap.add_argument("--rate-window", type=float, default=None, help="s; 0 = no rate candidates")
     ap.add_argument("--k", type=int, default=None)
     ap.add_argument("--states", default="2:10")
+    ap.add_argument("--states-cap", type=int, default=None,
+                    help="extend the BIC sweep up to this many states when its lowest BIC is at the top "
+                         "(default: the learner's, 20; 0 = keep to --states)")
     ap.add_argument("--pose-lead", type=float, default=None)
     ap.add_argument("--output-joints", default="", help="comma-separated, e.g. joint_5,joint_6")
     ap.add_argument("--policy", choices=("learned", "rules"), default="learned")
@@ -81,6 +84,8 @@ def main(argv=None) -> int:
             kw["output_joints"] = a.output_joints.split(",")
         if a.pose_lead is not None:
             kw["pose_lead_s"] = a.pose_lead
+        if a.states_cap is not None:
+            kw["states_cap"] = a.states_cap or None
         model = Path(tempfile.mkdtemp(prefix="bib_offline_")) / "hmm_bic.npz"
         _, report = learn(a.dataset, model, rig="ball_in_box", n_states_range=a.states, sensitivity=False,
                           progress=lambda line: None, **kw)

@@ -90,11 +90,14 @@ TRIAL_SEED = 5000
 # 6 = 3 from each side, which adds 6 x 8 trials (≈ 12 % of the job's trials) to test the recovery of
 # thesis §4.3.3.2 — the learned policy's own trials never passed the hole (session-7 measurement).
 DEFAULT_OVERSHOOT = 6
-# Trial graphs run one at a time by default. Measured on this 2-core machine on 2026-12-20: the
-# hmm_bic graph alone ran at a real-time factor of 0.95, two graphs at once at 0.30-0.42 each
-# (0.6-0.8 together): a lockstep graph at 1 kHz is a chain of processes waking each other, and two
-# such chains on two cores (with DDS's own threads) lose more to contention than they gain.
-DEFAULT_PARALLEL = 1
+# Trial graphs at once by default: 2 (one per core). A lockstep graph at 1 kHz is latency-bound (a
+# chain of processes waking each other; ~1.5 cores busy, RTF ~1 at best). On this shared machine its
+# speed follows the host's load, not ours: on 2026-12-20 one graph alone ran at RTF 1.0-1.27 for
+# 4 minutes and at 0.34-0.46 from the next minute on (fresh graphs too, a CPU micro-benchmark
+# unchanged). In the fast state two at once ran at 1.07-1.2 each (session 10), so two double the
+# throughput; session 11's "0.95 alone vs 0.41 two at once" compared runs an hour apart, i.e. two
+# host states, and does not say one is better.
+DEFAULT_PARALLEL = 2
 # Launch order of the trial graphs, longest expected first (the classic longest-processing-time rule),
 # so the two lanes stay busy to the end instead of one long method running alone last with a core idle.
 # Expected sim seconds per trial, measured on f0 on 2026-12-20 (56 trials each, cap 20 s): random
