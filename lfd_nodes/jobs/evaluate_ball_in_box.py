@@ -2,7 +2,7 @@
 
 ``python -m lfd_nodes.jobs.evaluate_ball_in_box DATASET [--results results/ball_in_box]
 [--methods teacher,hmm_bic,...] [--trials-per-position 3] [--random 20] [--overshoot 6] [--cap 20]
-[--parallel 1] [--states 2:10] [--states-cap 20]``
+[--parallel 2] [--states 2:10] [--states-cap 20]``
 
 :func:`run_evaluation` (what the lead's ``lfd_nodes.jobs.ball_in_box.main``
 calls after recording or reusing the dataset):
@@ -12,7 +12,8 @@ calls after recording or reusing the dataset):
    with the 0.5x/2x rate check), HMM with 2 and 8 states,
    GMM + GMR and LWR with the BIC pick's size, all on the ``train`` split;
 2. open-loop query data: every learned model on the inputs of the ``query``
-   bags, against their recorded commands (:func:`lfd_nodes.eval.report.open_loop_query`);
+   bags, against their recorded commands and against what each model was fitted to (a pose
+   model: the demonstrated pose ahead; :func:`lfd_nodes.eval.report.open_loop_query`);
 3. trials: for each method ONE graph (``recorder``, ``ft_filter``, the
    actor, ``sim`` in lockstep) with N episodes on the same starts and seeds
    (:func:`lfd_nodes.eval.trials.evaluation_starts`); up to ``parallel``
@@ -22,49 +23,23 @@ calls after recording or reusing the dataset):
 
 Budget (issue 5: the whole ``scripts/lfd.sh ball_in_box`` ≤ 60 min on 2 idle cores)
 -------------------------------------------------------------------------------
-Measured on the shared 2-core machine under a load average of 7–12 (other
-engineers' jobs), so these are upper bounds:
+The trials are the job: sim seconds per method measured on f0 (56 trials each, cap 20 s,
+2026-12-20): teacher 230, HMM BIC (10 states)/2/8 154/163/188, GMM 232, LWR 276, rules 449, random 1010
+(2 702 s); learning takes under a minute, the report about one. A lockstep trial graph runs at a
+real-time factor of about 1 at best (1.0-1.27 for one graph, 1.07-1.2 each for two at once, when
+the shared host was quiet), so the whole job is ≈ 25-30 min with two graphs at once and ≈ 45 min
+with one — when the host is quiet. It was not, in every timed run:
 
-* a trial graph (sim + ft_filter + controller + recorder of 7 topics) ran at
-  a real-time factor of 0.40–0.46 (2 trials of 20 s, HMM + GMRa); the
-  recording graph (with the haptic teacher and 9 topics) at 0.22–0.30;
-* the brief puts this load at ~3x slower than idle, so idle ≈ 1.2–1.4 for
-  a trial graph and ≈ 0.7–0.9 for recording.
+* 2026-12-18 (t0, the test suite beside it): 63.9 min, trials at RTF 0.45-0.55 two at a time;
+* 2026-12-20 (f0, idle on our side): 63.6 min, RTF 0.30-0.42 two at once; one graph alone an hour
+  later 0.95; the next run that day went from RTF 1.0-1.27 alone to 0.34-0.46 within a minute and
+  stayed there (two at once: 0.20-0.28 each), with a CPU micro-benchmark unchanged — the host's
+  state, not ours, sets the speed of the latency-bound graphs.
 
-Arithmetic with the defaults (cap 20 s, 3 x 10 trained + 20 random = 50
-trials per method, 8 methods = 400 trials):
-
-* record 40 demos: ≈ 40 x 7 s (median demo length measured on
-  ``data/ball_in_box/try2``) = 280 s sim / 0.75 ≈ 6–7 min;
-* learn: BIC sweep 2..10 at 3 rates on ~11 000 samples, plus HMM-2/8, GMM,
-  LWR ≈ 3–5 min (2..6 states on 2 200 samples took 14 s under load);
-* trials: methods that succeed take ≈ 8 s a trial, methods that fail run to
-  the cap: ≈ 3 x 50 x 8 + 5 x 50 x 15 ≈ 4 900 s sim; at RTF 1.2 per graph
-  and 2 graphs at once (a lockstep graph is latency-bound, it used ≈ 1 core
-  of the 2 here) ≈ 35–45 min;
-* report and figures ≈ 1 min.
-
-Total ≈ 45–58 min: inside the 60 min, without much margin; the idle run
-that would confirm it was not possible today. ``--cap``,
-``--trials-per-position``, ``--random`` and ``--parallel`` are the knobs.
-
-Measured on 2026-12-18 (dataset ``t0``, the defaults, ``/usr/bin/time -v scripts/lfd.sh
-ball_in_box --name t0 --seed 0 --reuse``): learning 0.5 min, trials 63.1 min, 63.9 min in all,
-peak RSS 0.34 GB; but the test suite ran beside it for 27 of those minutes (load 8–9), and the
-trial graphs ran at a real-time factor of 0.45–0.55 two at a time (random, alone at the end:
-1.02). An idle run, which would decide the ≤ 60 min target, was not made.
-
-Measured on 2026-12-20, idle (dataset ``f0``, 56 trials per method = 30 trained + 20 random + 6
-overshoot, ``/usr/bin/time -v scripts/lfd.sh ball_in_box --name f0 --seed 0 --reuse``): learning
-0.4 min, trials 62.9 min, 63.6 min in all, peak RSS 0.35 GB. Sim seconds per method: teacher 230,
-HMM BIC/2/8 154/163/188, GMM 232, LWR 276, rules 449, random 1010 (2 702 s). Two graphs at once
-ran at a real-time factor of 0.30–0.42 each (0.6–0.8 together), the random graph, alone for most of its run
-at the end, at 0.55 over the whole run — on this machine two lockstep graphs at once gained little over one — while an
-interrupted run earlier the same day had run two at once at 1.07–1.2 each. Since then the graphs
-start longest expected first (:func:`launch_order`); not yet timed.
-The hmm_bic graph alone on the same machine an hour later (``--methods hmm_bic --parallel 1``):
-RTF 0.95 against 0.41 two at once, with identical outcomes; ``--parallel 1`` is the better plan
-where two lockstep graphs at once do not gain.
+So ≤ 60 min holds on a quiet 2-core host and has not been shown on this one. Trials already
+run with the same plan, dataset and model are reused (``trials/<method>/reuse_key.json``), so a
+re-run after a learner change runs only the methods whose model changed. ``--cap``,
+``--trials-per-position``, ``--random``, ``--overshoot`` and ``--parallel`` are the knobs.
 """
 from __future__ import annotations
 
