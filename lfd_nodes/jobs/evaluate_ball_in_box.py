@@ -158,7 +158,7 @@ def run_evaluation(dataset_folder, results_dir, *, methods=METHODS, trials_per_p
     trials_dir.mkdir(parents=True, exist_ok=True)
     plan_path = results / "trial_plan.json"
     plan_path.write_text(json.dumps(plan, indent=1))
-    jobs = []
+    jobs, reused = [], []
     for m in launch_order(methods):
         k = methods.index(m)    # the domain follows the method's place in the list, not the launch order
         out = trials_dir / m
@@ -167,6 +167,7 @@ def run_evaluation(dataset_folder, results_dir, *, methods=METHODS, trials_per_p
             progress(f"trials: {m} reused from {out} (same plan, dataset and model)")
             notes.append(f"{m}: trials reused from an earlier run with the same plan, dataset and model "
                          f"({out / REUSE_KEY_FILE})")
+            reused.append(m)
             continue
         if out.exists():
             # trials of another plan, dataset or model (or of a run before the key existed): never mixed in
@@ -261,7 +262,10 @@ def run_evaluation(dataset_folder, results_dir, *, methods=METHODS, trials_per_p
                      "total": round(time.monotonic() - t0, 1)},
         "render": render, "notes": notes, "figures": {k: str(Path(v).name) for k, v in fig.items()},
         "budget_note": (f"This run: learning {t_learn / 60:.1f} min, trials {t_trials / 60:.1f} min "
-                        f"({parallel} graph(s) at once), total {(time.monotonic() - t0) / 60:.1f} min "
+                        f"({parallel} graph(s) at once"
+                        + (f"; the trials of {', '.join(reused)} were reused, not run: their time is not in "
+                           "these figures" if reused else "")
+                        + f"), total {(time.monotonic() - t0) / 60:.1f} min "
                         "(the recording is timed by the caller). See the budget arithmetic in "
                         "lfd_nodes/jobs/evaluate_ball_in_box.py."),
     }
