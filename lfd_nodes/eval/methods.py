@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from lfd_nodes.launch import NodeSpec
+from lfd_nodes.jobs.learn import DEFAULT_STATES_CAP
 
 METHODS = ("teacher", "hmm_bic", "hmm_2", "hmm_8", "gmm", "lwr", "rules", "random")
 LEARNED = ("hmm_bic", "hmm_2", "hmm_8", "gmm", "lwr")
@@ -58,7 +59,7 @@ def actor_specs(name: str, model_path=None, *, teacher_params: dict | None = Non
     raise ValueError(f"unknown method {name!r}; known: {list(METHODS)}")
 
 
-def build_models(dataset_folder, models_dir, *, rig="ball_in_box", n_states_range=(2, 10), states_cap=20, seed=0,
+def build_models(dataset_folder, models_dir, *, rig="ball_in_box", n_states_range=(2, 10), states_cap=DEFAULT_STATES_CAP, seed=0,
                  split="train", sensitivity=True, fixed_states=(2, 8), methods=None, progress=print):
     """Learn the models of :data:`LEARNED` from one dataset; returns (paths, learn report, infos).
 

@@ -45,13 +45,12 @@ def open_loop_query(model_path, bag_path) -> dict:
     - a velocity model with ``output_filter``: against the recorded command sampled the
       same way and low-passed with the learner's filter (:func:`lfd_nodes.jobs.learn.intended_motion`), rad/s.
     """
+    from lfd_nodes import topics
     from lfd_nodes.jobs.learn import intended_motion
     from lfd_nodes.learning.model_io import load_model
     from lfd_nodes.bag.reader import read_joint_states, read_wrench
     from lfd_nodes.control.gmra_policy import GMRaPolicy
     from lfd_nodes.sim.arm import ArmParams
-
-    from lfd_nodes import topics
 
     policy = GMRaPolicy.from_file(model_path, velocity_limits=ArmParams().velocity_limits)
     ws, wrench, _ = read_wrench(bag_path, "/ft_sensor/compensated")
