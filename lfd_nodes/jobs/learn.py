@@ -62,7 +62,9 @@ The rule is the textbook reading of a model-selection criterion and was chosen
 for that reason; known when it was chosen: one offline run on dataset f2
 (``bench/offline_ball_in_box.py --states 2:16``) picked 16 and reproduced
 better than the pick at 10. ``--states N`` (one number) and ``states_cap=None``
-keep to the range.
+keep to the range. Measured after the choice (docs/ball_in_box_learning.md §8): f0, f1, f2 pick
+19, 16, 18; offline 101 of 108 trials out against 96 with 10 states, through the graph 157 of 168
+against 159 — the number of states is not what limits the closed loop.
 
 Outputs: the intended pose (the default, ``output_kind="pose"``)
 -----------------------------------------------------------------
