@@ -22,7 +22,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from lfd_nodes.launch import NodeSpec
-from lfd_nodes.jobs.learn import DEFAULT_STATES_CAP
 
 METHODS = ("teacher", "hmm_bic", "hmm_2", "hmm_8", "gmm", "lwr", "rules", "random")
 LEARNED = ("hmm_bic", "hmm_2", "hmm_8", "gmm", "lwr")
@@ -59,12 +58,13 @@ def actor_specs(name: str, model_path=None, *, teacher_params: dict | None = Non
     raise ValueError(f"unknown method {name!r}; known: {list(METHODS)}")
 
 
-def build_models(dataset_folder, models_dir, *, rig="ball_in_box", n_states_range=(2, 10), states_cap=DEFAULT_STATES_CAP, seed=0,
-                 split="train", sensitivity=True, fixed_states=(2, 8), methods=None, progress=print):
+def build_models(dataset_folder, models_dir, *, rig="ball_in_box", n_states_range=(2, 10), seed=0,
+                 split="train", sensitivity=True, fixed_states=(2, 8), methods=None, progress=print, **learn_kw):
     """Learn the models of :data:`LEARNED` from one dataset; returns (paths, learn report, infos).
 
     ``methods`` (names, None = all of :data:`LEARNED`) limits which are fitted; the HMM picked by
-    BIC is always learned, as it carries the selection every other model uses.
+    BIC is always learned, as it carries the selection every other model uses. ``learn_kw``: further
+    keywords of :func:`lfd_nodes.jobs.learn.learn` for it (e.g. ``states_cap``).
 
     The HMM picked by BIC comes from :func:`lfd_nodes.jobs.learn.learn` (its
     report carries the MI tables, MIFS-U iterations and BIC curve); the other
@@ -88,7 +88,7 @@ def build_models(dataset_folder, models_dir, *, rig="ball_in_box", n_states_rang
     t0 = time.monotonic()
     wanted = set(LEARNED if methods is None else methods)
     model, report = learn(dataset_folder, models_dir / "hmm_bic.npz", rig=rig, n_states_range=n_states_range,
-                          states_cap=states_cap, seed=seed, split=split, sensitivity=sensitivity, progress=progress)
+                          seed=seed, split=split, sensitivity=sensitivity, progress=progress, **learn_kw)
     paths["hmm_bic"] = models_dir / "hmm_bic.npz"
     infos["hmm_bic"] = {"n_states": int(model.n_states), "seconds": round(time.monotonic() - t0, 1)}
     data = load_training_data(dataset_folder, split=split, rig=rig, **training_settings(report))

@@ -85,10 +85,9 @@ def open_loop_query(model_path, bag_path) -> dict:
         tq = (js - js[0]).astype(float)
         at = np.asarray(t, dtype=float) - js[0] + lead_ns
         demo = np.column_stack([np.interp(at, tq, q[:, c] - q[0, c]) for c in cols])   # held after the end
-        full = np.zeros_like(out)
-        full[:, [policy.joint_names.index(j) for j in policy.spec.outputs]] = np.asarray(pose)
-        ref = np.zeros_like(out)
-        ref[:, [policy.joint_names.index(j) for j in policy.spec.outputs]] = demo
+        out_cols = [policy.joint_names.index(j) for j in policy.spec.outputs]
+        full, ref = np.zeros_like(out), np.zeros_like(out)
+        full[:, out_cols], ref[:, out_cols] = np.asarray(pose), demo
         result["rmse_intended"], result["correlation_intended"] = compare(full, ref)
         result["intended"], result["intended_kind"] = ref, "pose_lead_rad"
         result["pose"] = full

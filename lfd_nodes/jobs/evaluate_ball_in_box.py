@@ -56,7 +56,7 @@ import numpy as np
 
 from lfd_nodes.eval.report import json_default
 from lfd_nodes.jobs.parallel import run_processes
-from lfd_nodes.eval.methods import LABELS, LEARNED, METHODS
+from lfd_nodes.eval.methods import LABELS, LEARNED, METHODS, build_models
 from lfd_nodes.jobs.learn import DEFAULT_STATES_CAP
 
 DEFAULT_CAP_S = 20.0
@@ -122,9 +122,9 @@ def run_evaluation(dataset_folder, results_dir, *, methods=METHODS, trials_per_p
     notes = []
     paths, report, infos = {}, None, {}
     if any(m in LEARNED for m in methods):
-        paths, report, infos = build_models_progress(dataset_folder, results / "models", n_states_range,
-                                                     sensitivity, split, progress, states_cap=states_cap,
-                                                     methods=[m for m in methods if m in LEARNED])
+        paths, report, infos = build_models(dataset_folder, results / "models", n_states_range=n_states_range,
+                                            states_cap=states_cap, sensitivity=sensitivity, split=split,
+                                            methods=[m for m in methods if m in LEARNED], progress=progress)
     t_learn = time.monotonic() - t0
 
     # -- open-loop query data
@@ -312,14 +312,6 @@ def _split(path) -> str:
     from lfd_nodes.bag.reader import open_bag
 
     return open_bag(path).metadata.get("lfd_demo", {}).get("split", "")
-
-
-def build_models_progress(dataset_folder, models_dir, n_states_range, sensitivity, split, progress, *,
-                          states_cap=DEFAULT_STATES_CAP, methods=None):
-    from lfd_nodes.eval.methods import build_models
-
-    return build_models(dataset_folder, models_dir, n_states_range=n_states_range, states_cap=states_cap,
-                        sensitivity=sensitivity, split=split, methods=methods, progress=progress)
 
 
 def _streams_figure(ol, query_bag, trials_dir, idx, path):

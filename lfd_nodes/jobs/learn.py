@@ -477,6 +477,8 @@ def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_ra
     """
     n_states_range = parse_states(n_states_range)
     check_settings(rate_hz, selection, k, phi, output_cutoff_hz, output_kind, pose_lead_s, rate_window_s)
+    if states_cap is not None and not (isinstance(states_cap, int) and states_cap >= 1):
+        raise LearnError(f"states_cap {states_cap!r} must be an int >= 1, or None to keep to the range")
     if output_kind == "pose":
         output_cutoff_hz = None   # the arm's measured pose carries no hand tremor worth filtering
     folder = Path(dataset_folder)
@@ -498,8 +500,6 @@ def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_ra
     progress("selected inputs: " + ", ".join(f"{names[i]} (MI {plain_mi[i]:.3f} nats)" for i in selected))
 
     z, mean, scale = standardise(model_columns(data, selected))
-    if states_cap is not None and not (isinstance(states_cap, int) and states_cap >= 1):
-        raise LearnError(f"states_cap {states_cap!r} must be an int >= 1, or None to keep to the range")
     model, bic_rows = bic_sweep(z, data.lengths, n_states_range, seed=seed, progress=progress, extend_to=states_cap)
     n_states = int(model.n_states)
     progress(f"BIC pick: {n_states} states")
