@@ -157,3 +157,16 @@ def test_paired_comparison_counts_a_failure_as_the_cap_and_refuses_other_starts(
     assert same["slower"] == same["faster"] == 0 and same["wilcoxon_p"] is None
     with pytest.raises(ValueError, match="same starts and seeds"):
         paired_comparison(ref, slow[::-1], cap_s=20.0)
+
+
+def test_the_two_state_target_is_judged_on_the_starts_not_shown_in_training():
+    """Thesis §4.3.3.1: the 2-state HMM did the task from the trained positions only."""
+    bic = method_statistics([_o("p1", True, 3.0), _o("r00", True, 4.0), _o("r01", True, 4.0)])
+    like_thesis = method_statistics([_o("p1", True, 3.0), _o("r00", False, zone="interior"), _o("r01", True, 5.0)])
+    trained_only_fail = method_statistics([_o("p1", False, zone="corner"), _o("r00", True, 4.0), _o("r01", True, 4.0)])
+
+    def row(two):
+        return next(t for t in targets({"hmm_bic": bic, "hmm_2": two}) if "2 states" in t["target"])
+    assert row(like_thesis)["met"] and "random starts 1/2 vs 2/2" in row(like_thesis)["measured"]
+    assert not row(trained_only_fail)["met"]                    # a failure from a trained start is not the thesis's
+    assert not row(bic)["met"]                                  # as good as the BIC model: not met

@@ -145,7 +145,21 @@ def targets(methods: dict, learned="hmm_bic") -> list:
                                 f"the end; overshoot starts {ov.get('successes', 0)}/{ov.get('trials', 0)} out",
                     "met": met, "missed_by": None if met else (
                         "no trial passed the hole" if passed == 0 else f"{passed - recovered} trial(s)")})
-    for base in ("hmm_2", "gmm", "lwr"):
+    if "hmm_2" in methods:
+        # Thesis §4.3.3.1 (after Fig. 4.2): "The two-components HMM showed the worst performance,
+        # this model was not able to carry out the task starting at any place, even if it did it from
+        # a pre-trained initial position" (and 4, 8, 9 states "sometimes failed starting at
+        # non-trained initial configurations"). Where the thesis's failed is therefore the starts
+        # never shown in training: the target is fewer successes than the BIC model there.
+        b2, Lr = methods["hmm_2"]["random"], m["random"]
+        met = (b2["success_rate"] or 0) < (Lr["success_rate"] or 0)
+        out.append({"target": f"{LABELS['hmm_2']} fails where the thesis's did: from starts not shown in training "
+                              "(thesis §4.3.3.1: it succeeded from the trained positions only)",
+                    "measured": f"random starts {b2['successes']}/{b2['trials']} vs {Lr['successes']}/{Lr['trials']}"
+                                f" with BIC; trained {methods['hmm_2']['trained']['successes']}/"
+                                f"{methods['hmm_2']['trained']['trials']} vs {tr['successes']}/{tr['trials']}",
+                    "met": met, "missed_by": None})
+    for base in ("gmm", "lwr"):
         if base in methods:
             b, L = methods[base]["all"], methods[learned]["all"]
             worse = (b["success_rate"] or 0) < (L["success_rate"] or 0)
