@@ -26,3 +26,18 @@ def test_trial_graphs_start_longest_expected_first():
     assert order[0] == "random" and order[-1] == "hmm_bic"   # the one that runs to the cap goes first
     assert launch_order(("hmm_bic", "teacher")) == ["teacher", "hmm_bic"]
     assert launch_order(("new_method", "hmm_bic")) == ["hmm_bic", "new_method"]   # unknown: last
+
+
+def test_the_cli_names_a_bad_range_and_an_interrupt_without_a_traceback(tmp_path, monkeypatch, capsys):
+    from lfd_nodes.jobs import evaluate_ball_in_box as ev
+
+    assert ev.main([str(tmp_path), "--states", "2-10"]) == 2
+    assert "--states must be LO:HI" in capsys.readouterr().err
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(ev, "run_evaluation", interrupted)
+    assert ev.main([str(tmp_path), "--results", str(tmp_path / "r")]) == 130
+    err = capsys.readouterr().err
+    assert "interrupted" in err and "trial graphs were stopped" in err and str(tmp_path / "r" / "trials") in err

@@ -362,17 +362,28 @@ def main(argv=None) -> int:
     ap.add_argument("--split", default="train")
     ap.add_argument("--no-sensitivity", action="store_true")
     a = ap.parse_args(argv)
-    lo, hi = (int(x) for x in a.states.split(":"))
+    try:
+        lo, hi = (int(x) for x in a.states.split(":"))
+    except ValueError:
+        print(f"evaluate: --states must be LO:HI (two whole numbers, e.g. 2:10), got {a.states!r}", file=sys.stderr)
+        return 2
     methods = tuple(m for m in a.methods.split(",") if m)
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
         print(f"evaluate: unknown method(s) {unknown}; known: {list(METHODS)}", file=sys.stderr)
         return 2
-    s = run_evaluation(a.dataset, a.results, methods=methods, trials_per_position=a.trials_per_position,
-                       n_random=a.random, n_overshoot=a.overshoot, cap_s=a.cap, parallel=a.parallel, n_states_range=(lo, hi),
-                       states_cap=a.states_cap or None,
-                       sensitivity=not a.no_sensitivity, split=None if a.split == "all" else a.split,
-                       command="python -m lfd_nodes.jobs.evaluate_ball_in_box " + " ".join(argv or sys.argv[1:]))
+    try:
+        s = run_evaluation(a.dataset, a.results, methods=methods, trials_per_position=a.trials_per_position,
+                           n_random=a.random, n_overshoot=a.overshoot, cap_s=a.cap, parallel=a.parallel,
+                           n_states_range=(lo, hi), states_cap=a.states_cap or None,
+                           sensitivity=not a.no_sensitivity, split=None if a.split == "all" else a.split,
+                           command="python -m lfd_nodes.jobs.evaluate_ball_in_box " + " ".join(argv or sys.argv[1:]))
+    except KeyboardInterrupt:
+        # run_processes has stopped the running trial graphs; a method's trials count only when complete
+        print(f"evaluate: interrupted; the trial graphs were stopped. Methods that finished keep their trials in "
+              f"{a.results / 'trials'} and are reused by the next run with the same plan, dataset and model; "
+              f"an interrupted method's trials are run again.", file=sys.stderr)
+        return 130
     for m, st in s["methods"].items():
         print(f"{LABELS.get(m, m):28s} trained {st['trained']['successes']}/{st['trained']['trials']}  "
               f"random {st['random']['successes']}/{st['random']['trials']}  "
