@@ -4,12 +4,16 @@ lockstep, plus the ``recorder``, exactly as :func:`lfd_nodes.eval.trials.run_tri
 starts it (one graph, ``--trials`` episodes with a ``--cap`` s cap).
 
     .venv/bin/python bench/bench_graph_trial.py [--method rules] [--trials 2] [--cap 5]
-        [--parallel 1] [--threads]
+        [--parallel 1] [--threads] [--command-delay-ticks D]
 
 ``--parallel N`` runs N such graphs at once (one ROS_DOMAIN_ID each), as the
 evaluation job does with ``--parallel``. Prints ``figure | target | value |
-pass/fail``: the real-time factor (sim s / episode wall s) of each graph and
-CPU per node (and per thread with ``--threads``).
+pass/fail``: the real-time factor (sim s / episode wall s) of each graph, the
+sim seconds per wall second of all graphs together (start-up included: what
+sets an evaluation's time), the share of CPU time the hypervisor took during
+the run (``/proc/stat`` steal: on a VM, whether the figure measured the code or
+the host) and CPU per node (and per thread with ``--threads``).
+``--command-delay-ticks`` sets the sim's d (DESIGN.md §3) for this run only.
 """
 from __future__ import annotations
 
@@ -24,7 +28,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_graph import cpu_seconds, thread_cpu  # noqa: E402
-from common import machine, row  # noqa: E402
+from common import cpu_ticks, machine, row, steal_share  # noqa: E402
 
 
 def _sample_cpu(stop, samples, domains):
@@ -62,17 +66,29 @@ def _sample_cpu(stop, samples, domains):
                               if c - th0.get(t, 0.0) > 0.005 * (t1 - t0)})
 
 
-def one_graph(out: Path, method: str, trials: int, cap: float, domain: int, result: dict):
-    from lfd_nodes.eval.methods import actor_specs
-    from lfd_nodes.eval.trials import evaluation_starts, run_trials
+def one_graph(out: Path, method: str, trials: int, cap: float, domain: int, result: dict, delay=None):
+    """One trial graph in its own process (``python -m lfd_nodes.eval.trials``, as the evaluation
+    job starts it: rclpy's context is one per process, so graphs at once cannot share one)."""
+    import subprocess
 
-    os.environ["ROS_DOMAIN_ID"] = str(domain)  # the graph copies os.environ when it starts
-    ics, _ = evaluation_starts(trials_per_position=1, n_random=0)
+    from lfd_nodes.eval.trials import evaluation_starts
+
+    ics, labels = evaluation_starts(trials_per_position=1, n_random=0)
+    plan = {"initial_conditions": ics[:trials], "labels": labels[:trials], "seed": 5000, "cap_s": cap}
+    if delay is not None:
+        plan["extra_sim"] = {"command_delay_ticks": delay}
+    out.mkdir(parents=True)
+    (out / "plan.json").write_text(json.dumps(plan))
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+    with open(out / "trials.log", "w") as log:
+        rc = subprocess.run([sys.executable, "-m", "lfd_nodes.eval.trials", "--method", method, "--out",
+                             str(out / "bags"), "--plan", str(out / "plan.json")], env=env, stdout=log,
+                            stderr=subprocess.STDOUT).returncode
     try:
-        result[domain] = run_trials(out, actor_specs(method), ics[:trials], seed=5000, cap_s=cap,
-                                    progress=lambda *_: None)
-    except Exception as e:  # noqa: BLE001 - reported as a failed row
-        result[domain] = {"error": str(e)}
+        result[domain] = json.loads((out / "bags" / "summary.json").read_text())
+    except (OSError, ValueError):
+        tail = (out / "trials.log").read_text().strip().splitlines()[-1:] or [f"exit {rc}"]
+        result[domain] = {"error": tail[0]}
 
 
 def main(argv=None) -> int:
@@ -82,6 +98,8 @@ def main(argv=None) -> int:
     ap.add_argument("--cap", type=float, default=5.0, help="sim s per trial")
     ap.add_argument("--parallel", type=int, default=1)
     ap.add_argument("--threads", action="store_true")
+    ap.add_argument("--command-delay-ticks", type=int, default=None,
+                    help="the sim's d (DESIGN.md §3; default: the rig config's, 2)")
     ap.add_argument("--keep", type=Path, default=None, help="keep bags and logs in this folder")
     a = ap.parse_args(argv)
     print(f"machine: {machine()}")
@@ -95,12 +113,12 @@ def main(argv=None) -> int:
             tmp = a.keep
             tmp.mkdir(parents=True, exist_ok=False)
         sampler.start()
-        # One graph per domain; each run_trials reads os.environ when its Graph starts,
-        # so the graphs are started one after the other.
+        ticks0, wall0 = cpu_ticks(), time.monotonic()
+        # one graph per domain and process, started a second apart as the evaluation job does
         workers = []
         for i in range(a.parallel):
             t = threading.Thread(target=one_graph, args=(Path(tmp) / f"g{i}", a.method, a.trials,
-                                                         a.cap, base + i, results))
+                                                         a.cap, base + i, results, a.command_delay_ticks))
             t.start()
             time.sleep(1.0)
             workers.append(t)
@@ -108,6 +126,7 @@ def main(argv=None) -> int:
             t.join()
         stop.set()
         sampler.join()
+        ticks1, wall = cpu_ticks(), time.monotonic() - wall0
     ok_all = True
     for domain, s in sorted(results.items()):
         if "error" in s:
@@ -118,9 +137,17 @@ def main(argv=None) -> int:
         ok = rtf is not None and rtf >= 2.0 and not s["problems"] and s["losses"] == 0
         ok_all &= ok
         row(f"lockstep trial graph, ball_in_box {a.method}, {a.parallel} graph(s) at once "
-            f"(sim + ft_filter + controller + recorder, d=2)", ">= 2.0 x real time",
+            f"(sim + ft_filter + controller + recorder, d={a.command_delay_ticks or 2})", ">= 2.0 x real time",
             f"{rtf:.2f} x ({s['sim_s']} s sim in {s['episode_wall_s']} s, {s['messages']} msgs, "
             f"{s['losses']} lost{', ' + '; '.join(s['problems']) if s['problems'] else ''})", ok)
+    done = [s for s in results.values() if "error" not in s]
+    if done:
+        sim = sum(s["sim_s"] for s in done)
+        row(f"trial graphs, all {a.parallel} together: sim s per wall s (what sets the evaluation's time)",
+            "report", f"{sim / wall:.2f} ({sim:.1f} s sim in {wall:.1f} s wall, graph start-up included)", None)
+    steal = steal_share(ticks0, ticks1)
+    row("host CPU time taken by the hypervisor during the run (/proc/stat steal)", "report",
+        "unknown" if steal is None else f"{100 * steal:.1f} %", None)
     for key, (cpu, th) in sorted(samples.items()):
         row(f"trial graph CPU {key}", "report", f"{100 * cpu:.0f} % of a core", None)
         if a.threads:

@@ -350,12 +350,15 @@ def main(argv=None) -> int:
     ap.add_argument("--method", required=True)
     ap.add_argument("--model", default=None)
     ap.add_argument("--out", required=True, type=Path)
-    ap.add_argument("--plan", required=True, type=Path, help="JSON: initial_conditions, labels, seed, cap_s")
+    ap.add_argument("--plan", required=True, type=Path,
+                    help="JSON: initial_conditions, labels, seed, cap_s (and optionally extra_sim: more sim "
+                         "parameters, e.g. command_delay_ticks, for benchmarks)")
     a = ap.parse_args(argv)
     plan = json.loads(a.plan.read_text())
     try:
         s = run_trials(a.out, actor_specs(a.method, a.model), plan["initial_conditions"], seed=plan["seed"],
-                       cap_s=plan["cap_s"], watched_by_actor=a.method == "teacher")
+                       cap_s=plan["cap_s"], watched_by_actor=a.method == "teacher",
+                       extra_sim=plan.get("extra_sim"))
     except LaunchError as e:
         print(f"trials {a.method}: {e}", file=sys.stderr)
         return 1
