@@ -70,8 +70,11 @@ DEFAULT_OVERSHOOT = 6
 # speed follows the host's load, not ours: on 2026-12-20 one graph alone ran at RTF 1.0-1.27 for
 # 4 minutes and at 0.34-0.46 from the next minute on (fresh graphs too, a CPU micro-benchmark
 # unchanged). In the fast state two at once ran at 1.07-1.2 each (session 10), so two double the
-# throughput; session 11's "0.95 alone vs 0.41 two at once" compared runs an hour apart, i.e. two
-# host states, and does not say one is better.
+# throughput. In the slower states one graph alone did as well as two at once: interleaved
+# `bench/bench_graph_trial.py --method random --trials 3 --cap 20 --parallel 1|2` on 2026-12-20
+# 18:36-18:48 gave 0.73 / 0.82 alone against 0.64 / 0.78 summed over two at once (docs/
+# ball_in_box_learning.md §9). Two stays the default: a large gain when the host is fast, a small
+# loss when it is not.
 DEFAULT_PARALLEL = 2
 # Launch order of the trial graphs, longest expected first (the classic longest-processing-time rule),
 # so the two lanes stay busy to the end instead of one long method running alone last with a core idle.
