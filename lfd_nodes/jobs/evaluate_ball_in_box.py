@@ -383,7 +383,7 @@ def main(argv=None) -> int:
                            command="python -m lfd_nodes.jobs.evaluate_ball_in_box " + " ".join(argv or sys.argv[1:]))
     except KeyboardInterrupt:
         # run_processes has stopped the running trial graphs; a method's trials count only when complete
-        print(f"evaluate: interrupted; the trial graphs were stopped. Methods that finished keep their trials in "
+        print(f"evaluate: interrupted; any running trial graphs were stopped. Methods that finished keep their trials in "
               f"{a.results / 'trials'} and are reused by the next run with the same plan, dataset and model; "
               f"an interrupted method's trials are run again.", file=sys.stderr)
         return 130
