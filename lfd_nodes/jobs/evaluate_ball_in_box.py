@@ -34,7 +34,9 @@ with one — when the host is quiet. It was not, in every timed run:
 * 2026-12-20 (f0, idle on our side): 63.6 min, RTF 0.30-0.42 two at once; one graph alone an hour
   later 0.95; the next run that day went from RTF 1.0-1.27 alone to 0.34-0.46 within a minute and
   stayed there (two at once: 0.20-0.28 each), with a CPU micro-benchmark unchanged — the host's
-  state, not ours, sets the speed of the latency-bound graphs.
+  state, not ours, sets the speed of the latency-bound graphs;
+* 2026-12-20 18:49 (f0, from scratch but for the recording, nothing else running, steal 2.4 %):
+  63.7 min — learning 1.1, trials 62.3 (2 842 sim s with the 19-state pick, RTF 0.33-0.66).
 
 So ≤ 60 min holds on a quiet 2-core host and has not been shown on this one. Trials already
 run with the same plan, dataset and model are reused (``trials/<method>/reuse_key.json``), so a
