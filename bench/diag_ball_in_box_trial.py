@@ -51,7 +51,6 @@ def main(argv=None) -> int:
     out_pos = [list(policy.spec.outputs).index(j) for j in joints]
     q_cols = [names.index(j) for j in joints]
     in_cols = [WRENCH_NAMES.index(n) for n in policy.spec.selected_inputs]
-    memory = getattr(policy._regressor, "h", None) is not None
     print(f"model {a.model}: inputs {list(policy.spec.selected_inputs)}, outputs {list(policy.spec.outputs)} "
           f"({policy.spec.output_kind}); printing {joints} [rad since the start]")
     next_t = 0.0
@@ -64,8 +63,8 @@ def main(argv=None) -> int:
         i = min(np.searchsorted(uv_t, s), len(uv_t) - 1)
         k = min(np.searchsorted(js, s), len(js) - 1)
         line = f"t {t:5.1f} s  ball u {uv_xy[i, 0]:+.3f} v {uv_xy[i, 1]:+.3f} m  inputs {np.round(w[in_cols], 3)}"
-        if memory:
-            h = policy._regressor.h
+        h = policy.state_probabilities
+        if h is not None:
             top = np.argsort(h)[::-1][:2]
             line += "  h " + " ".join(f"{j}:{h[j]:.2f}" for j in top)
         tgt = policy.target

@@ -126,6 +126,18 @@ def test_hmm_policy_equals_gmra_on_decimated_standardised_inputs():
     assert np.max(np.abs(sampled - ref)) > 1e-3
 
 
+def test_state_probabilities_are_the_forward_variable_and_none_without_memory():
+    model, spec = example_hmm(), example_spec()
+    stamps, w = example_wrenches(200)
+    policy = GMRaPolicy(model, spec, velocity_limits=WIDE)
+    _run(policy, stamps, w)
+    gmra = GMRa(model, [0, 1], [2, 3], min_transition=1e-4)
+    _reference(gmra.step, spec, w)
+    np.testing.assert_allclose(policy.state_probabilities, gmra.h, rtol=1e-12, atol=1e-15)
+    assert policy.state_probabilities.sum() == pytest.approx(1.0)
+    assert GMRaPolicy(example_gmm(), spec, velocity_limits=WIDE).state_probabilities is None
+
+
 def test_sample_decimation_takes_the_periods_last_value():
     model, spec = example_hmm(), example_spec(decimation="sample")
     stamps, w = example_wrenches(200)

@@ -452,6 +452,15 @@ class GMRaPolicy:
         the first step."""
         return None if self._target is None else np.array(self._target, dtype=float)
 
+    @property
+    def state_probabilities(self):
+        """HMM models: the normalised forward variable ``h`` after the last model step (Eq. (4.11),
+        one per state; the start distribution before the first step); None for models without
+        memory (GMM, LWR). For diagnosis (``bench/diag_ball_in_box_trial.py``)."""
+        if self.kind != "GaussianHMM":
+            return None
+        return np.array(self._regressor.h, dtype=float)
+
     def update(self, stamp_ns: int, wrench) -> np.ndarray:
         """Take one control-rate sample and return the command for its tick.
 
