@@ -30,6 +30,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_graph import cpu_seconds, thread_cpu  # noqa: E402
 from common import cpu_ticks, machine, row, steal_share  # noqa: E402
 
+from lfd_nodes.jobs.parallel import run_processes  # noqa: E402
+
 
 def _sample_cpu(stop, samples, domains):
     """Per-process and per-thread CPU of every lfd node process, sampled until ``stop``."""
@@ -66,12 +68,11 @@ def _sample_cpu(stop, samples, domains):
                               if c - th0.get(t, 0.0) > 0.005 * (t1 - t0)})
 
 
-def one_graph(out: Path, method: str, trials: int, cap: float, domain: int, result: dict, delay=None):
-    """One trial graph in its own process (``python -m lfd_nodes.eval.trials``, as the evaluation
-    job starts it: rclpy's context is one per process, so graphs at once cannot share one)."""
-    import subprocess
-
-    from lfd_nodes.eval.trials import evaluation_starts
+def graph_job(out: Path, method: str, trials: int, cap: float, domain: int, delay=None):
+    """One trial graph as the evaluation job starts it: its own process
+    (:func:`lfd_nodes.eval.trials.trials_command`) and ``ROS_DOMAIN_ID`` — rclpy's context is one
+    per process, so graphs at once cannot share one. Returns a job for ``run_processes``."""
+    from lfd_nodes.eval.trials import evaluation_starts, trials_command
 
     ics, labels = evaluation_starts(trials_per_position=1, n_random=0)
     plan = {"initial_conditions": ics[:trials], "labels": labels[:trials], "seed": 5000, "cap_s": cap}
@@ -79,16 +80,17 @@ def one_graph(out: Path, method: str, trials: int, cap: float, domain: int, resu
         plan["extra_sim"] = {"command_delay_ticks": delay}
     out.mkdir(parents=True)
     (out / "plan.json").write_text(json.dumps(plan))
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
-    with open(out / "trials.log", "w") as log:
-        rc = subprocess.run([sys.executable, "-m", "lfd_nodes.eval.trials", "--method", method, "--out",
-                             str(out / "bags"), "--plan", str(out / "plan.json")], env=env, stdout=log,
-                            stderr=subprocess.STDOUT).returncode
+    return (str(domain), trials_command(method, out / "bags", out / "plan.json"),
+            dict(os.environ, ROS_DOMAIN_ID=str(domain)), out / "trials.log")
+
+
+def graph_summary(out: Path) -> dict:
+    """The graph's job summary (``bags/summary.json``), or ``{"error": last log line}``."""
     try:
-        result[domain] = json.loads((out / "bags" / "summary.json").read_text())
+        return json.loads((out / "bags" / "summary.json").read_text())
     except (OSError, ValueError):
-        tail = (out / "trials.log").read_text().strip().splitlines()[-1:] or [f"exit {rc}"]
-        result[domain] = {"error": tail[0]}
+        tail = (out / "trials.log").read_text().strip().splitlines()[-1:] or ["no summary, empty log"]
+        return {"error": tail[0]}
 
 
 def main(argv=None) -> int:
@@ -104,7 +106,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     print(f"machine: {machine()}")
     base = int(os.environ.get("ROS_DOMAIN_ID", str(100 + os.getpid() % 40)))
-    results, samples = {}, {}
+    samples = {}
     stop = threading.Event()
     sampler = threading.Thread(target=_sample_cpu, daemon=True,
                                args=(stop, samples, {str(base + i) for i in range(a.parallel)}))
@@ -114,16 +116,11 @@ def main(argv=None) -> int:
             tmp.mkdir(parents=True, exist_ok=False)
         sampler.start()
         ticks0, wall0 = cpu_ticks(), time.monotonic()
-        # one graph per domain and process, started a second apart as the evaluation job does
-        workers = []
-        for i in range(a.parallel):
-            t = threading.Thread(target=one_graph, args=(Path(tmp) / f"g{i}", a.method, a.trials,
-                                                         a.cap, base + i, results, a.command_delay_ticks))
-            t.start()
-            time.sleep(1.0)
-            workers.append(t)
-        for t in workers:
-            t.join()
+        # one graph per domain and process, as the evaluation job runs them
+        dirs = {base + i: Path(tmp) / f"g{i}" for i in range(a.parallel)}
+        run_processes([graph_job(d, a.method, a.trials, a.cap, dom, a.command_delay_ticks)
+                       for dom, d in dirs.items()], a.parallel, progress=lambda *_: None)
+        results = {dom: graph_summary(d) for dom, d in dirs.items()}
         stop.set()
         sampler.join()
         ticks1, wall = cpu_ticks(), time.monotonic() - wall0

@@ -41,3 +41,15 @@ def test_the_cli_names_a_bad_range_and_an_interrupt_without_a_traceback(tmp_path
     assert ev.main([str(tmp_path), "--results", str(tmp_path / "r")]) == 130
     err = capsys.readouterr().err
     assert "interrupted" in err and "trial graphs were stopped" in err and str(tmp_path / "r" / "trials") in err
+
+
+def test_one_command_starts_a_methods_trial_graph_for_the_job_and_the_bench(tmp_path):
+    import sys
+
+    from lfd_nodes.eval.trials import trials_command
+
+    base = [sys.executable, "-m", "lfd_nodes.eval.trials", "--method", "rules", "--out", str(tmp_path / "o"),
+            "--plan", str(tmp_path / "p.json")]
+    assert trials_command("rules", tmp_path / "o", tmp_path / "p.json") == base
+    assert trials_command("hmm_bic", tmp_path / "o", tmp_path / "p.json", tmp_path / "m.npz")[-2:] == \
+        ["--model", str(tmp_path / "m.npz")]

@@ -151,13 +151,13 @@ def targets(methods: dict, learned="hmm_bic") -> list:
         # a pre-trained initial position" (and 4, 8, 9 states "sometimes failed starting at
         # non-trained initial configurations"). Where the thesis's failed is therefore the starts
         # never shown in training: the target is fewer successes than the BIC model there.
-        b2, Lr = methods["hmm_2"]["random"], m["random"]
-        met = (b2["success_rate"] or 0) < (Lr["success_rate"] or 0)
+        b2, b2_tr = methods["hmm_2"]["random"], methods["hmm_2"]["trained"]
+        met = (b2["success_rate"] or 0) < (rnd["success_rate"] or 0)
         out.append({"target": f"{LABELS['hmm_2']} fails where the thesis's did: from starts not shown in training "
                               "(thesis §4.3.3.1: it succeeded from the trained positions only)",
-                    "measured": f"random starts {b2['successes']}/{b2['trials']} vs {Lr['successes']}/{Lr['trials']}"
-                                f" with BIC; trained {methods['hmm_2']['trained']['successes']}/"
-                                f"{methods['hmm_2']['trained']['trials']} vs {tr['successes']}/{tr['trials']}",
+                    "measured": f"random starts {b2['successes']}/{b2['trials']} vs {rnd['successes']}/{rnd['trials']}"
+                                f" with BIC; trained {b2_tr['successes']}/{b2_tr['trials']} vs "
+                                f"{tr['successes']}/{tr['trials']}",
                     "met": met, "missed_by": None})
     for base in ("gmm", "lwr"):
         if base in methods:

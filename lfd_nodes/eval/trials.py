@@ -337,6 +337,16 @@ def run_trials(out, actors, initial_conditions, *, seed: int, cap_s: float, rig:
     return summarize(out, monitor, time.monotonic() - t0, "lockstep")
 
 
+def trials_command(method: str, out, plan_path, model_path=None) -> list:
+    """The argv of one method's trial graph as its own process (:func:`main`); the evaluation job
+    and ``bench/bench_graph_trial.py`` start graphs with it."""
+    import sys
+
+    argv = [sys.executable, "-m", "lfd_nodes.eval.trials", "--method", method, "--out", str(out),
+            "--plan", str(plan_path)]
+    return argv + (["--model", str(model_path)] if model_path is not None else [])
+
+
 def main(argv=None) -> int:
     """``python -m lfd_nodes.eval.trials --method M [--model F] --out DIR --plan PLAN.json``:
     one method's trials as one graph (the evaluation job runs several at once, one

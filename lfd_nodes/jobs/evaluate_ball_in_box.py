@@ -38,7 +38,8 @@ with one — when the host is quiet. It was not, in every timed run:
 * 2026-12-20 18:49 (f0, from scratch but for the recording, nothing else running, steal 2.4 %):
   63.7 min — learning 1.1, trials 62.3 (2 842 sim s with the 19-state pick, RTF 0.33-0.66).
 
-So ≤ 60 min holds on a quiet 2-core host and has not been shown on this one. Trials already
+So ≤ 60 min would hold on a quiet 2-core host (arithmetic from the graphs' RTF there) and has not
+been shown on this one. Trials already
 run with the same plan, dataset and model are reused (``trials/<method>/reuse_key.json``), so a
 re-run after a learner change runs only the methods whose model changed. ``--cap``,
 ``--trials-per-position``, ``--random``, ``--overshoot`` and ``--parallel`` are the knobs.
@@ -57,6 +58,7 @@ from pathlib import Path
 import numpy as np
 
 from lfd_nodes.eval.report import json_default
+from lfd_nodes.eval.trials import trials_command
 from lfd_nodes.jobs.parallel import run_processes
 from lfd_nodes.eval.methods import LABELS, LEARNED, METHODS, build_models
 from lfd_nodes.jobs.learn import DEFAULT_STATES_CAP
@@ -180,9 +182,7 @@ def run_evaluation(dataset_folder, results_dir, *, methods=METHODS, trials_per_p
             shutil.rmtree(out)
         out.mkdir(parents=True)
         (out / REUSE_KEY_FILE).write_text(json.dumps(key, indent=1))
-        argv = [sys.executable, "-m", "lfd_nodes.eval.trials", "--method", m, "--out", str(out), "--plan", str(plan_path)]
-        if m in LEARNED:
-            argv += ["--model", str(paths[m])]
+        argv = trials_command(m, out, plan_path, paths[m] if m in LEARNED else None)
         env = dict(os.environ, ROS_DOMAIN_ID=str(_domain_base() + k))
         jobs.append((m, argv, env, results / f"trials_{m}.log"))
     t1 = time.monotonic()
