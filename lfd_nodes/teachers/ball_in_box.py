@@ -50,7 +50,8 @@ The person as a controller (per tick, dt = 1 ms)
   (8–12 Hz), and the felt wrench: the person braces against a steady load
   within ~0.4 s, and what is left (the ball rolling, hitting a wall) pushes
   the handle through the hand's mass–spring–damper (≈ 6–7 Hz), so what the
-  person feels moves what they command.
+  person feels moves what they command (:class:`~lfd_nodes.teachers.hand.Hand`,
+  shared with the pouring person).
 * Variability: per-profile ranges (:data:`PROFILES`: ``careful``,
   ``brisk``, ``novice``) for delay, visual error, hesitation, tilts, wanted
   ball speeds, dwell time and handle speed, a per-demonstration speed
@@ -69,6 +70,7 @@ import numpy as np
 from lfd_nodes.sim.arm import ArmParams
 from lfd_nodes.sim.ball_in_box import (BALL_BOX, BALL_RADIUS, FLOOR_CENTRE, FLOOR_HALF,
                                        HOLE_HALF_WIDTH, WALL)
+from lfd_nodes.teachers.hand import Hand
 from lfd_nodes.teachers.haptic_device import (DeviceSpec, HapticDevice, PoseMapping,
                                               PoseTeleoperation)
 
@@ -363,14 +365,7 @@ class BallInBoxOperator:
                                                control_point=self.geometry.p_sensor_box,
                                                mapping=mapping)
         self._decide_every = max(1, int(round(decision_period / dt)))
-        k_lin, k_rot = profile.hand_stiffness
-        m_lin, m_rot = profile.hand_mass
-        # the hand's state and constants are Python floats: _move_hand runs
-        # every tick on six numbers, where numpy's per-call cost dominates
-        self._stiffness = [k_lin] * 3 + [k_rot] * 3
-        self._mass = [m_lin] * 3 + [m_rot] * 3
-        self._damping = [2.0 * profile.hand_damping_ratio * math.sqrt(k * m)
-                         for k, m in zip(self._stiffness, self._mass)]
+        self.hand = Hand(profile, self.dt)
         self.reset(seed=0)
 
     # -- episode ----------------------------------------------------------
@@ -385,19 +380,12 @@ class BallInBoxOperator:
         rng_draw, rng_eye, rng_hand = (np.random.default_rng(s) for s in seq.spawn(3))
         p = self.profile
         self.person = PersonDraw.from_profile(p, rng_draw)
-        self._rng_hand = rng_hand
         self._ball_eye = Perception(self.person.delay, noise_std=p.ball_noise,
                                     drift_std=p.ball_drift, drift_time=p.ball_drift_time,
                                     rng=rng_eye)
         self._arm_eye = Perception(self.person.delay)
-        self._tremor_phase = rng_hand.uniform(0.0, 2.0 * math.pi, 3)
-        self._motor = [0.0] * 6
-        self._plan = [0.0] * 6         # the movement the person has under way
-        self._hand = [0.0] * 6         # the hand's pose: [position (3), rotation (3)]
-        self._intent = [0.0] * 6
-        self._felt_adapted = [0.0] * 6
-        self._push = [0.0] * 6         # handle offset from the hand under the rendered wrench
-        self._push_rate = [0.0] * 6
+        self.hand.reset(rng_hand, rng_hand.uniform(0.0, 2.0 * math.pi, 3))
+        self._intent = [0.0] * 6       # the handle pose the person intends
         self._ticks = 0
         self._t0 = 0.0
         self._ball_history = deque()   # (stamp, (3,)) seen ball, box frame
@@ -520,7 +508,7 @@ class BallInBoxOperator:
             self._engage(q)
         if self._ticks == 0:
             self._t0 = float(t)               # episodes start at any sim time
-            self._felt_adapted = felt.tolist()  # the hand takes the handle already braced
+            self.hand.brace(felt)       # the hand takes the handle already braced
         self._arm_eye.observe(t, q)
         if ball_truth is not None:
             self._ball_eye.observe(t, ball_truth)
@@ -531,46 +519,8 @@ class BallInBoxOperator:
         return self.teleoperation.joint_velocity(handle[:3], handle[3:], q)
 
     def _move_hand(self, t: float, felt) -> np.ndarray:
-        """The handle pose this tick: lagged intent, motor noise, tremor,
-        pushed by the rendered wrench against the hand's stiffness."""
-        p, dt = self.profile, self.dt
-        # a deliberate movement turns the handle at a bounded rate ...
-        step = [i - q for i, q in zip(self._intent, self._plan)]
-        rx, ry, rz = step[3:]
-        rot_step = math.sqrt(rx * rx + ry * ry + rz * rz)
-        limit = self.person.handle_rate * dt
-        if rot_step > limit:
-            k = limit / rot_step
-            step[3:] = [s * k for s in step[3:]]
-        plan = self._plan = [q + s for q, s in zip(self._plan, step)]
-        # ... and the hand follows the plan with the neuromuscular lag
-        a = dt / (p.hand_lag + dt)
-        hand = self._hand = [h + a * (q - h) for h, q in zip(self._hand, plan)]
-        # signal-dependent coloured noise (Ornstein–Uhlenbeck, 50 ms)
-        rot_sigma = [p.motor_noise + p.motor_noise_gain * abs(h) for h in hand[3:]]
-        sigma = [0.1 * s for s in rot_sigma] + rot_sigma  # m per rad: a 0.1 m hand lever
-        b = math.exp(-dt / 0.05)
-        kb = math.sqrt(1 - b * b)
-        noise = self._rng_hand.standard_normal(6).tolist()
-        motor = self._motor = [b * m + kb * s * n for m, s, n in zip(self._motor, sigma, noise)]
-        w = 2 * math.pi * self.person.tremor_hz * t
-        tremor = [p.tremor * math.sin(w + phase) for phase in self._tremor_phase.tolist()]
-        # the person braces against a steady load within ``load_adaptation``
-        # seconds; what is left pushes the handle away from the hand: the
-        # handle and the hand's effective mass on the arm's stiffness and
-        # damping (semi-implicit Euler), which also keeps the bilateral loop
-        # from chattering at the tick rate
-        c = dt / (p.load_adaptation + dt)
-        felt = felt.tolist()
-        adapted = self._felt_adapted = [fa + c * (f - fa) for f, fa in zip(felt, self._felt_adapted)]
-        rate = self._push_rate = [
-            v + (((f - fa) - k * x - d * v) / m) * dt for f, fa, k, x, d, v, m in zip(
-                felt, adapted, self._stiffness, self._push, self._damping, self._push_rate,
-                self._mass)]
-        push = self._push = [x + v * dt for x, v in zip(self._push, rate)]
-        handle = [h + m + x for h, m, x in zip(hand, motor, push)]
-        for i in range(3):
-            handle[3 + i] += tremor[i]
+        """The handle pose this tick (:class:`~lfd_nodes.teachers.hand.Hand`)."""
+        handle = self.hand.move(t, self._intent, self.person.handle_rate, self.person.tremor_hz, felt)
         pos, rot = self.device.move_handle(handle[:3], handle[3:])
         return np.concatenate((pos, rot))
 

@@ -74,9 +74,9 @@ The person as a controller (per tick, dt = 1 ms)
 * Hand: the intent is turned at a bounded rate, followed with the
   neuromuscular lag, with signal-dependent coloured motor noise, tremor and
   the compliance of the arm to the rendered wrench (braced against the
-  steady part), as the ball-in-box operator's hand
-  (:meth:`BallInBoxOperator._move_hand`; the same model, written again here
-  because that one is bound to its own phases).
+  steady part): :class:`~lfd_nodes.teachers.hand.Hand`, the ball-in-box
+  person's hand model, with this profile's numbers; one tremor phase for
+  the three axes (as this person has had since the first pouring dataset).
 * Variability: per-profile ranges for delay, hesitation, pauses, turning
   speeds, flow, lead and a per-drink misjudgement of "100 ml"; a speed
   factor drawn per DRINK (people are not equally quick each time); the
@@ -91,6 +91,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lfd_nodes.teachers.ball_in_box import Perception
+from lfd_nodes.teachers.hand import Hand
 from lfd_nodes.teachers.haptic_device import (DeviceSpec, HapticDevice, PoseMapping,
                                               PoseTeleoperation)
 
@@ -138,7 +139,7 @@ class PouringProfile:
         gives: 0.45° of tilt at 80°, beside the 0.45° of the rest noise);
     tremor : rad; tremor_hz : Hz; hand_stiffness : (N/m, N·m/rad);
     hand_mass : (kg, kg·m²); hand_damping_ratio; load_adaptation : s
-        (the hand model of :class:`~lfd_nodes.teachers.ball_in_box.BallInBoxProfile`).
+        (the hand model, :class:`~lfd_nodes.teachers.hand.Hand`).
     """
 
     name: str
@@ -289,12 +290,7 @@ class PouringOperator:
         self.device = HapticDevice(device_spec)
         self.teleoperation = PoseTeleoperation(kinematics, velocity_limits, mapping=mapping)
         self._decide_every = max(1, int(round(decision_period / dt)))
-        p = profile
-        k_p, k_r = p.hand_stiffness
-        m_p, m_r = p.hand_mass
-        self._stiffness = np.array([k_p] * 3 + [k_r] * 3)
-        self._mass = np.array([m_p] * 3 + [m_r] * 3)
-        self._damping = 2.0 * p.hand_damping_ratio * np.sqrt(self._stiffness * self._mass)
+        self.hand = Hand(profile, self.dt)
         self.reset(seed=0)
 
     def reset(self, seed: int) -> None:
@@ -305,8 +301,8 @@ class PouringOperator:
         self._level_eye = Perception(d.delay, noise_std=p.level_noise, drift_std=p.level_drift,
                                      drift_time=p.level_drift_time, rng=rng)
         self._arm_eye = Perception(d.delay)
-        self._rng_hand = np.random.default_rng(rng.integers(2 ** 63))
-        self._tremor_phase = float(rng.uniform(0.0, 2.0 * math.pi))
+        rng_hand = np.random.default_rng(rng.integers(2 ** 63))
+        self.hand.reset(rng_hand, [float(rng.uniform(0.0, 2.0 * math.pi))] * 3)
         self.teleoperation.reference = None
         self.device.reset()
         self._seen_levels = collections.deque()
@@ -320,13 +316,7 @@ class PouringOperator:
         self._last_start = None     # rad, intended tilt at which the last pour was seen to begin
         self._level0 = None         # ml, seen level when the drink began
         self._q_start = None
-        self._intent = np.zeros(6)
-        self._plan = np.zeros(6)
-        self._hand = np.zeros(6)
-        self._motor = np.zeros(6)
-        self._push = np.zeros(6)
-        self._push_rate = np.zeros(6)
-        self._felt_adapted = np.zeros(6)
+        self._intent = [0.0] * 6    # the handle pose the person intends
 
     # -- what the person sees ---------------------------------------------------
     def _seen_level(self, t: float):
@@ -400,7 +390,7 @@ class PouringOperator:
                 self._set_phase(t, "done" if self.drink >= self.n_drinks else "rest")
         self._tilt = min(self._tilt, math.radians(100.0))
         rot = TILT_AXIS_HOME * (self._tilt / self.teleoperation.mapping.rotation_scale)
-        self._intent = np.concatenate((np.zeros(3), rot))
+        self._intent = [0.0, 0.0, 0.0] + rot.tolist()
 
     # -- one tick -----------------------------------------------------------------
     def step(self, t: float, volumes_truth, felt_force, q) -> np.ndarray:
@@ -426,7 +416,7 @@ class PouringOperator:
             self._q_start = q.copy()
         if self._ticks == 0:
             self._t0 = float(t)
-            self._felt_adapted = felt.copy()
+            self.hand.brace(felt)
         self._arm_eye.observe(t, q)
         if volumes_truth is not None:
             v = np.asarray(volumes_truth, dtype=float)
@@ -440,31 +430,8 @@ class PouringOperator:
         return self.teleoperation.joint_velocity(handle[:3], handle[3:], q)
 
     def _move_hand(self, t: float, felt) -> np.ndarray:
-        """The handle pose this tick (the hand model of the module docstring)."""
-        p = self.profile
-        step = self._intent - self._plan
-        rot_step = math.sqrt(step[3:] @ step[3:])
-        limit = self.person.handle_rate * self.dt
-        if rot_step > limit:
-            step[3:] *= limit / rot_step
-        self._plan += step
-        a = self.dt / (p.hand_lag + self.dt)
-        self._hand += a * (self._plan - self._hand)
-        rot_sigma = p.motor_noise + p.motor_noise_gain * np.abs(self._hand[3:])
-        sigma = np.concatenate((0.1 * rot_sigma, rot_sigma))
-        b = math.exp(-self.dt / 0.05)
-        self._motor = b * self._motor + math.sqrt(1 - b * b) * sigma * \
-            self._rng_hand.standard_normal(6)
-        tremor = p.tremor * math.sin(2 * math.pi * self.person.tremor_hz * t + self._tremor_phase)
-        c = self.dt / (p.load_adaptation + self.dt)
-        self._felt_adapted += c * (felt - self._felt_adapted)
-        unbraced = felt - self._felt_adapted
-        accel = (unbraced - self._stiffness * self._push - self._damping * self._push_rate) / \
-            self._mass
-        self._push_rate += accel * self.dt
-        self._push += self._push_rate * self.dt
-        handle = self._hand + self._motor + self._push
-        handle[3:] += tremor
+        """The handle pose this tick (:class:`~lfd_nodes.teachers.hand.Hand`)."""
+        handle = self.hand.move(t, self._intent, self.person.handle_rate, self.person.tremor_hz, felt)
         pos, rot = self.device.move_handle(handle[:3], handle[3:])
         return np.concatenate((pos, rot))
 
