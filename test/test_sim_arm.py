@@ -323,3 +323,17 @@ def test_ft_reading_sees_the_realised_acceleration(ideal_rig):
     mujoco.mj_forward(rig.model, rig.data)
     assert np.abs(rig.data.qacc[:6] - realised[:6]).max() > 5.0
     assert np.abs(rig.true_wrench() - reading).max() > 0.05
+
+
+def test_rig_ft_sensor_parameter_takes_a_spec_or_its_fields_and_names_a_bad_one():
+    from lfd_nodes.sim.arm import ArmParams
+    from lfd_nodes.sim.table_assembly import TableAssemblyParams
+
+    for params in (ArmParams, TableAssemblyParams):
+        assert params(ft_sensor={"noise_sigma": 0.0}).ft_sensor == FTSensorSpec(noise_sigma=0.0)
+        spec = FTSensorSpec.ideal()
+        assert params(ft_sensor=spec).ft_sensor is spec
+        with pytest.raises(ValueError, match="ft_sensor has an unknown field"):
+            params(ft_sensor={"noise": 0.0})
+        with pytest.raises(ValueError, match="ft_sensor must be an FTSensorSpec or a dict"):
+            params(ft_sensor=0.1)

@@ -158,13 +158,7 @@ class ArmParams(RigParamsMixin):
         v = self.encoder_resolution
         if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v < 0.01):
             raise ValueError(f"encoder_resolution must be in [0, 0.01) rad, got {v!r}")
-        if isinstance(self.ft_sensor, dict):
-            try:
-                object.__setattr__(self, "ft_sensor", FTSensorSpec(**self.ft_sensor))
-            except TypeError as exc:
-                raise ValueError(f"ft_sensor has an unknown field: {exc}") from None
-        elif not isinstance(self.ft_sensor, FTSensorSpec):
-            raise ValueError(f"ft_sensor must be an FTSensorSpec or a dict, got {self.ft_sensor!r}")
+        object.__setattr__(self, "ft_sensor", FTSensorSpec.coerce(self.ft_sensor))
         vl = np.asarray(self.velocity_limits, dtype=float)
         if vl.shape == ():
             vl = np.full(6, float(vl))

@@ -337,13 +337,7 @@ class TableAssemblyParams(RigParamsMixin):
         _finite_number("encoder_resolution", self.encoder_resolution, 0.0, 0.01)
         if not isinstance(self.hold_leg_gravity, bool):
             raise ValueError(f"hold_leg_gravity must be true or false, got {self.hold_leg_gravity!r}")
-        if isinstance(self.ft_sensor, dict):
-            try:
-                object.__setattr__(self, "ft_sensor", FTSensorSpec(**self.ft_sensor))
-            except TypeError as exc:
-                raise ValueError(f"ft_sensor has an unknown field: {exc}") from None
-        elif not isinstance(self.ft_sensor, FTSensorSpec):
-            raise ValueError(f"ft_sensor must be an FTSensorSpec or a dict, got {self.ft_sensor!r}")
+        object.__setattr__(self, "ft_sensor", FTSensorSpec.coerce(self.ft_sensor))
         check_unit_seed(self.unit_seed)
 
 
