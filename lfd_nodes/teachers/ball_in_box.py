@@ -70,7 +70,7 @@ import numpy as np
 from lfd_nodes.sim.arm import ArmParams
 from lfd_nodes.sim.ball_in_box import (BALL_BOX, BALL_RADIUS, FLOOR_CENTRE, FLOOR_HALF,
                                        HOLE_HALF_WIDTH, WALL)
-from lfd_nodes.teachers.hand import Hand
+from lfd_nodes.teachers.hand import Hand, TeleoperatingPerson
 from lfd_nodes.teachers.haptic_device import (DeviceSpec, HapticDevice, PoseMapping,
                                               PoseTeleoperation)
 
@@ -316,7 +316,7 @@ class PersonDraw:
             handle_rate=deg(u(profile.handle_rate)) * speed, tremor_hz=u(profile.tremor_hz))
 
 
-class BallInBoxOperator:
+class BallInBoxOperator(TeleoperatingPerson):
     """The scripted person at the haptic device, for the ``ball_in_box`` rig.
 
     Parameters
@@ -498,31 +498,11 @@ class BallInBoxOperator:
             (:meth:`HapticDevice.render` of the compensated wrench).
         q : (6,) rad, measured joint positions (the person sees the arm).
         """
-        q = np.asarray(q, dtype=float)
-        if q.shape != (6,):
-            raise ValueError(f"q must have 6 joint angles, got shape {q.shape}")
-        felt = np.asarray(felt_force, dtype=float)
-        if felt.shape != (6,):
-            raise ValueError(f"felt_force must be 6 values, got shape {felt.shape}")
-        if self.teleoperation.reference is None:
-            self._engage(q)
-        if self._ticks == 0:
-            self._t0 = float(t)               # episodes start at any sim time
-            self.hand.brace(felt)       # the hand takes the handle already braced
-        self._arm_eye.observe(t, q)
+        return self._tick(t, ball_truth, felt_force, q)
+
+    def _observe(self, t: float, ball_truth) -> None:
         if ball_truth is not None:
             self._ball_eye.observe(t, ball_truth)
-        if self._ticks % self._decide_every == 0:
-            self._decide(t)
-        self._ticks += 1
-        handle = self._move_hand(t, felt)
-        return self.teleoperation.joint_velocity(handle[:3], handle[3:], q)
-
-    def _move_hand(self, t: float, felt) -> np.ndarray:
-        """The handle pose this tick (:class:`~lfd_nodes.teachers.hand.Hand`)."""
-        handle = self.hand.move(t, self._intent, self.person.handle_rate, self.person.tremor_hz, felt)
-        pos, rot = self.device.move_handle(handle[:3], handle[3:])
-        return np.concatenate((pos, rot))
 
 
 def profile_names() -> list:

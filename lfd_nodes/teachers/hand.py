@@ -33,7 +33,9 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["Hand", "HAND_FIELDS"]
+import numpy as np
+
+__all__ = ["Hand", "HAND_FIELDS", "TeleoperatingPerson"]
 
 HAND_FIELDS = ("hand_lag", "motor_noise", "motor_noise_gain", "tremor", "hand_stiffness", "hand_mass",
                "hand_damping_ratio", "load_adaptation")
@@ -134,3 +136,42 @@ class Hand:
         for i in range(3):
             handle[3 + i] += tremor[i]
         return handle
+
+
+class TeleoperatingPerson:
+    """The tick loop every scripted person at the haptic device shares (:meth:`_tick`).
+
+    Each tick: check the inputs; at the first tick of a demonstration engage
+    the teleoperation where the arm is and take the handle braced against the
+    rendered wrench; the eyes take in the arm and the task's ground truth;
+    every decision period the person updates the intended handle pose
+    ``_intent``; the :class:`Hand` moves the handle towards it; the device
+    and the teleoperation turn the handle into joint velocities.
+
+    A subclass sets ``device``, ``teleoperation``, ``hand``, ``person`` (with
+    ``handle_rate`` and ``tremor_hz``), ``_arm_eye``, ``_decide_every``, and
+    on reset ``_ticks = 0`` and ``_intent``; it defines ``_engage(q)``,
+    ``_observe(t, truth)`` (``truth`` may be None on ticks without a sample)
+    and ``_decide(t)``.
+    """
+
+    def _tick(self, t: float, truth, felt_force, q) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        if q.shape != (6,):
+            raise ValueError(f"q must have 6 joint angles, got shape {q.shape}")
+        felt = np.asarray(felt_force, dtype=float)
+        if felt.shape != (6,):
+            raise ValueError(f"felt_force must be 6 values, got shape {felt.shape}")
+        if self.teleoperation.reference is None:
+            self._engage(q)
+        if self._ticks == 0:
+            self._t0 = float(t)               # episodes start at any sim time
+            self.hand.brace(felt)
+        self._arm_eye.observe(t, q)
+        self._observe(t, truth)
+        if self._ticks % self._decide_every == 0:
+            self._decide(t)
+        self._ticks += 1
+        handle = self.hand.move(t, self._intent, self.person.handle_rate, self.person.tremor_hz, felt)
+        pos, rot = self.device.move_handle(handle[:3], handle[3:])
+        return self.teleoperation.joint_velocity(pos, rot, q)

@@ -91,7 +91,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lfd_nodes.teachers.ball_in_box import Perception
-from lfd_nodes.teachers.hand import Hand
+from lfd_nodes.teachers.hand import Hand, TeleoperatingPerson
 from lfd_nodes.teachers.haptic_device import (DeviceSpec, HapticDevice, PoseMapping,
                                               PoseTeleoperation)
 
@@ -247,7 +247,7 @@ class PouringPersonDraw:
         return cls(drinks=tuple(drinks), **head)
 
 
-class PouringOperator:
+class PouringOperator(TeleoperatingPerson):
     """The scripted person at the haptic device, for the ``pouring`` rig.
 
     Parameters
@@ -405,35 +405,18 @@ class PouringOperator:
         felt_force : (6,) the wrench the device renders on the handle now.
         q : (6,) rad, measured joint positions (the person sees the arm).
         """
-        q = np.asarray(q, dtype=float)
-        if q.shape != (6,):
-            raise ValueError(f"q must have 6 joint angles, got shape {q.shape}")
-        felt = np.asarray(felt_force, dtype=float)
-        if felt.shape != (6,):
-            raise ValueError(f"felt_force must be 6 values, got shape {felt.shape}")
-        if self.teleoperation.reference is None:
-            self.teleoperation.engage(q)
-            self._q_start = q.copy()
-        if self._ticks == 0:
-            self._t0 = float(t)
-            self.hand.brace(felt)
-        self._arm_eye.observe(t, q)
+        return self._tick(t, volumes_truth, felt_force, q)
+
+    def _engage(self, q) -> None:
+        self.teleoperation.engage(q)
+        self._q_start = q.copy()
+
+    def _observe(self, t: float, volumes_truth) -> None:
         if volumes_truth is not None:
             v = np.asarray(volumes_truth, dtype=float)
             if v.shape != (3,):
                 raise ValueError(f"volumes_truth must be 3 values (ml), got shape {v.shape}")
             self._level_eye.observe(t, v[1:2])
-        if self._ticks % self._decide_every == 0:
-            self._decide(t)
-        self._ticks += 1
-        handle = self._move_hand(t, felt)
-        return self.teleoperation.joint_velocity(handle[:3], handle[3:], q)
-
-    def _move_hand(self, t: float, felt) -> np.ndarray:
-        """The handle pose this tick (:class:`~lfd_nodes.teachers.hand.Hand`)."""
-        handle = self.hand.move(t, self._intent, self.person.handle_rate, self.person.tremor_hz, felt)
-        pos, rot = self.device.move_handle(handle[:3], handle[3:])
-        return np.concatenate((pos, rot))
 
 
 def profile_names() -> list:
