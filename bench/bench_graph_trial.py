@@ -12,7 +12,9 @@ pass/fail``: the real-time factor (sim s / episode wall s) of each graph, the
 sim seconds per wall second of all graphs together (start-up included: what
 sets an evaluation's time), the share of CPU time the hypervisor took during
 the run (``/proc/stat`` steal: on a VM, whether the figure measured the code or
-the host) and CPU per node (and per thread with ``--threads``).
+the host), CPU per node and context switches per simulated tick per node (and both per thread
+with ``--threads``; the switches count the wakes a tick's messages cost, which the host's speed
+changes far less than the real-time factor: docs/ball_in_box_learning.md §10).
 ``--command-delay-ticks`` sets the sim's d (DESIGN.md §3) for this run only.
 """
 from __future__ import annotations
@@ -20,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 import tempfile
 import threading
@@ -33,8 +36,32 @@ from common import cpu_ticks, machine, row, steal_share  # noqa: E402
 from lfd_nodes.jobs.parallel import run_processes  # noqa: E402
 
 
+SIM_DT_S = 1e-3  # the sim's tick (DESIGN.md §3)
+
+
+def thread_switches(pid: int) -> dict:
+    """``{thread name: (voluntary, involuntary)}`` context switches of one process so far
+    (the main thread as ``main``; Fast DDS's threads by their names)."""
+    out = {}
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            with open(f"/proc/{pid}/task/{tid}/comm") as f:
+                name = f.read().strip()
+            with open(f"/proc/{pid}/task/{tid}/status") as f:
+                counts = {k: int(v) for k, v in (line.split(":") for line in f
+                                                 if line.startswith(("voluntary_ctxt", "nonvoluntary_ctxt")))}
+        except (OSError, ValueError):
+            continue
+        name = "main" if tid == str(pid) else re.sub(r"\.\d+$", "", name)   # dds.shm.31417 -> dds.shm
+        v, iv = out.get(name, (0, 0))
+        out[name] = (v + counts.get("voluntary_ctxt_switches", 0), iv + counts.get("nonvoluntary_ctxt_switches", 0))
+    return out
+
+
 def _sample_cpu(stop, samples, domains):
-    """Per-process and per-thread CPU of every lfd node process, sampled until ``stop``."""
+    """Per-process and per-thread CPU and context switches of every lfd node process, sampled
+    until ``stop``: ``samples[node@domain] = (cpu share, {thread: cpu share}, {thread: (vol, invol)
+    switches between the first and the last sample})``."""
     import subprocess
 
     first = {}
@@ -54,18 +81,24 @@ def _sample_cpu(stop, samples, domains):
                 if env_domain not in domains:
                     continue  # another graph on this machine
                 key = f"{node}@{env_domain}"
-                snap = (time.monotonic(), cpu_seconds(pid), thread_cpu(pid))
+                snap = (time.monotonic(), cpu_seconds(pid), thread_cpu(pid), thread_switches(pid))
             except (OSError, StopIteration, IndexError):
                 continue
             first.setdefault((key, pid), snap)
+            prev = last.get((key, pid))
+            if prev is not None:
+                # Fast DDS's threads end before the process does: keep each thread's last counts
+                snap = (*snap[:2], {**prev[2], **snap[2]}, {**prev[3], **snap[3]})
             last[(key, pid)] = snap
         stop.wait(0.5)
-    for k, (t1, c1, th1) in last.items():
-        t0, c0, th0 = first[k]
+    for k, (t1, c1, th1, sw1) in last.items():
+        t0, c0, th0, sw0 = first[k]
         if t1 - t0 > 1.0:
             samples[k[0]] = ((c1 - c0) / (t1 - t0),
                              {t: (c - th0.get(t, 0.0)) / (t1 - t0) for t, c in th1.items()
-                              if c - th0.get(t, 0.0) > 0.005 * (t1 - t0)})
+                              if c - th0.get(t, 0.0) > 0.005 * (t1 - t0)},
+                             {t: (v - sw0.get(t, (0, 0))[0], iv - sw0.get(t, (0, 0))[1])
+                              for t, (v, iv) in sw1.items()})
 
 
 def graph_job(out: Path, method: str, trials: int, cap: float, domain: int, delay=None):
@@ -145,11 +178,24 @@ def main(argv=None) -> int:
     steal = steal_share(ticks0, ticks1)
     row("host CPU time taken by the hypervisor during the run (/proc/stat steal)", "report",
         "unknown" if steal is None else f"{100 * steal:.1f} %", None)
-    for key, (cpu, th) in sorted(samples.items()):
+    for key, (cpu, th, sw) in sorted(samples.items()):
         row(f"trial graph CPU {key}", "report", f"{100 * cpu:.0f} % of a core", None)
         if a.threads:
             print("  threads: " + ", ".join(f"{t} {100 * c:.0f} %" for t, c in
                                             sorted(th.items(), key=lambda x: -x[1])))
+        # Context switches per simulated tick: how often the node's threads sleep and wake for one
+        # tick's messages — a figure of the graph's structure that the host's speed changes far less
+        # than the real-time factor (start-up included: from the node's first sample to its last).
+        s = results.get(int(key.rsplit("@", 1)[1]), {})
+        if s.get("sim_s"):
+            ticks = s["sim_s"] / SIM_DT_S
+            vol, invol = (sum(x[i] for x in sw.values()) / ticks for i in (0, 1))
+            row(f"trial graph context switches per tick {key}", "report",
+                f"{vol:.1f} voluntary, {invol:.1f} involuntary", None)
+            if a.threads:
+                print("  voluntary per tick: " + ", ".join(
+                    f"{t} {v / ticks:.1f}" for t, (v, _) in sorted(sw.items(), key=lambda x: -x[1][0])
+                    if v / ticks >= 0.05))
     return 0 if ok_all else 1
 
 
