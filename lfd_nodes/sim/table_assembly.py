@@ -733,7 +733,7 @@ class TableAssemblyRig(Rig):
         raise ValueError(f"unknown input {name!r}; this rig accepts {self.accepts}")
 
     def step(self) -> None:
-        m, d = self.model, self.data
+        d = self.data
         self._control()
         self._external_wrenches()
         qvel_before = d.qvel.copy()
