@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -41,22 +42,10 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / CLK_TCK
 
 
-def ctx_switches(pid: int) -> int:
-    """Voluntary + involuntary context switches of every thread of a process."""
-    n = 0
-    for tid in os.listdir(f"/proc/{pid}/task"):
-        try:
-            with open(f"/proc/{pid}/task/{tid}/status") as f:
-                for line in f:
-                    if line.startswith(("voluntary_ctxt_switches", "nonvoluntary_ctxt_switches")):
-                        n += int(line.split()[1])
-        except OSError:
-            continue
-    return n
-
-
-def thread_cpu(pid: int) -> dict:
-    """CPU seconds per thread name of one process (Fast DDS threads vs Python's main thread)."""
+def thread_stats(pid: int) -> dict:
+    """``{thread name: [cpu s, voluntary, involuntary context switches]}`` of one process so far:
+    the main thread as ``main``, Fast DDS's threads by name without their numeric suffix
+    (``dds.shm.31417`` -> ``dds.shm``); threads of one name summed."""
     out = {}
     for tid in os.listdir(f"/proc/{pid}/task"):
         try:
@@ -64,11 +53,32 @@ def thread_cpu(pid: int) -> dict:
                 name = f.read().strip()
             with open(f"/proc/{pid}/task/{tid}/stat") as f:
                 fields = f.read().rsplit(")", 1)[1].split()
-        except OSError:
+            with open(f"/proc/{pid}/task/{tid}/status") as f:
+                counts = dict(line.split(":") for line in f if line.startswith(("voluntary_ctxt",
+                                                                                 "nonvoluntary_ctxt")))
+        except (OSError, ValueError):
             continue
-        name = "main" if tid == str(pid) else name
-        out[name] = out.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / CLK_TCK
+        name = "main" if tid == str(pid) else re.sub(r"\.\d+$", "", name)
+        acc = out.setdefault(name, [0.0, 0, 0])
+        acc[0] += (int(fields[11]) + int(fields[12])) / CLK_TCK
+        acc[1] += int(counts.get("voluntary_ctxt_switches", 0))
+        acc[2] += int(counts.get("nonvoluntary_ctxt_switches", 0))
     return out
+
+
+def ctx_switches(pid: int) -> int:
+    """Voluntary + involuntary context switches of every thread of a process."""
+    return sum(v + iv for _, v, iv in thread_stats(pid).values())
+
+
+def thread_cpu(pid: int) -> dict:
+    """CPU seconds per thread name of one process (Fast DDS threads vs Python's main thread)."""
+    return {name: s[0] for name, s in thread_stats(pid).items()}
+
+
+def thread_switches(pid: int) -> dict:
+    """``{thread name: (voluntary, involuntary)}`` context switches of one process so far."""
+    return {name: (s[1], s[2]) for name, s in thread_stats(pid).items()}
 
 
 def round_trip(n: int = 3000) -> np.ndarray:

@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import sys
 import tempfile
 import threading
@@ -30,32 +29,13 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_graph import cpu_seconds, thread_cpu  # noqa: E402
+from bench_graph import cpu_seconds, thread_cpu, thread_switches  # noqa: E402
 from common import cpu_ticks, machine, row, steal_share  # noqa: E402
 
 from lfd_nodes.jobs.parallel import run_processes  # noqa: E402
 
 
 SIM_DT_S = 1e-3  # the sim's tick (DESIGN.md §3)
-
-
-def thread_switches(pid: int) -> dict:
-    """``{thread name: (voluntary, involuntary)}`` context switches of one process so far
-    (the main thread as ``main``; Fast DDS's threads by their names)."""
-    out = {}
-    for tid in os.listdir(f"/proc/{pid}/task"):
-        try:
-            with open(f"/proc/{pid}/task/{tid}/comm") as f:
-                name = f.read().strip()
-            with open(f"/proc/{pid}/task/{tid}/status") as f:
-                counts = {k: int(v) for k, v in (line.split(":") for line in f
-                                                 if line.startswith(("voluntary_ctxt", "nonvoluntary_ctxt")))}
-        except (OSError, ValueError):
-            continue
-        name = "main" if tid == str(pid) else re.sub(r"\.\d+$", "", name)   # dds.shm.31417 -> dds.shm
-        v, iv = out.get(name, (0, 0))
-        out[name] = (v + counts.get("voluntary_ctxt_switches", 0), iv + counts.get("nonvoluntary_ctxt_switches", 0))
-    return out
 
 
 def _sample_cpu(stop, samples, domains):
