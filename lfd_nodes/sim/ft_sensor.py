@@ -98,17 +98,17 @@ class FTSensorSpec:
         object.__setattr__(self, "_all_quantised", bool(self._quantised.all()))
 
     @classmethod
-    def coerce(cls, value, key: str = "ft_sensor") -> "FTSensorSpec":
-        """``value`` as a spec: a spec as it is, a dict (a YAML rig parameter) by its
-        fields; anything else, or an unknown field, is a ``ValueError`` naming ``key``."""
+    def coerce(cls, value) -> "FTSensorSpec":
+        """A rig's ``ft_sensor`` parameter as a spec: a spec as it is, a dict (YAML) by its
+        fields; anything else, or an unknown field, is a ``ValueError`` naming the parameter."""
         if isinstance(value, cls):
             return value
         if isinstance(value, dict):
             try:
                 return cls(**value)
             except TypeError as exc:
-                raise ValueError(f"{key} has an unknown field: {exc}") from None
-        raise ValueError(f"{key} must be an FTSensorSpec or a dict, got {value!r}")
+                raise ValueError(f"ft_sensor has an unknown field: {exc}") from None
+        raise ValueError(f"ft_sensor must be an FTSensorSpec or a dict, got {value!r}")
 
     @classmethod
     def ideal(cls) -> "FTSensorSpec":

@@ -98,7 +98,8 @@ class Hand:
 
         ``t`` : s (the tremor's time); ``intent`` : (6,) the intended handle
         pose; ``handle_rate`` : rad/s, largest rotation rate of the plan;
-        ``tremor_hz`` : Hz; ``felt`` : (6,) the wrench the device renders now.
+        ``tremor_hz`` : Hz; ``felt`` : the wrench the device renders now, 6 Python floats
+        (a list: this runs every tick, on floats, not numpy scalars).
         """
         if self._rng is None:
             raise RuntimeError("Hand.move before Hand.reset")
@@ -125,7 +126,6 @@ class Hand:
         tremor = [p.tremor * math.sin(w + phase) for phase in self._tremor_phase]
         # braced against the steady load; the rest pushes the handle (semi-implicit Euler)
         c = self._brace_gain
-        felt = [float(v) for v in felt]
         adapted = self._felt_adapted = [fa + c * (f - fa) for f, fa in zip(felt, self._felt_adapted)]
         rate = self._push_rate = [
             v + (((f - fa) - k * x - d * v) / m) * dt for f, fa, k, x, d, v, m in zip(
@@ -164,6 +164,7 @@ class TeleoperatingPerson:
             raise ValueError(f"felt_force must be 6 values, got shape {felt.shape}")
         if self.teleoperation.reference is None:
             self._engage(q)
+        felt = felt.tolist()
         if self._ticks == 0:
             self._t0 = float(t)               # episodes start at any sim time
             self.hand.brace(felt)
