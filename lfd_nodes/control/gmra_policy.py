@@ -555,8 +555,8 @@ class Rejection:
     Attributes
     ----------
     kind : str
-        ``"stamp"``, ``"frame"``, ``"shape"`` or ``"non_finite"`` (logs are
-        throttled per kind).
+        ``"stamp"``, ``"frame"``, ``"shape"``, ``"non_finite"`` (the node adds
+        ``"decode"`` and ``"joints"``; logs are throttled per kind).
     reason : str
     answer : bool
         True: the sample's tick still gets the safe answer (zero velocity).

@@ -54,15 +54,17 @@ from dataclasses import dataclass
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 
 from lfd_nodes import topics
-from lfd_nodes.control.gmra_policy import InputValidator, Watchdog
+from lfd_nodes.bag.cdr_fast import JointStateView, joint_state_template, wrench_view
+from lfd_nodes.bag.errors import CdrDecodeError
+from lfd_nodes.control.gmra_policy import InputValidator, Rejection, Watchdog
 from lfd_nodes.control.impedance_policy import DEFAULT_LEG_GATE, PolicyLimits
 from lfd_nodes.control.modes import build_policy
 from lfd_nodes.nodes import qos
-from lfd_nodes.nodes.runtime import (ExactStampSync, NodeLoop, ns_to_stamp, run_node, stamp_to_ns,
-                                     wait_for_matched_subscribers)
+from lfd_nodes.nodes.runtime import ExactStampSync, NodeLoop, run_node, wait_for_matched_subscribers
 from lfd_nodes.sim.arm import ArmParams
 from lfd_nodes.sim.kinematics import ARM_JOINTS
 
@@ -175,25 +177,29 @@ class ControllerNode(Node):
         self.loop = NodeLoop(self)
         # Subscriptions first: a lockstep sim starts once it sees our publisher.
         self.loop.follow_episodes(self.on_episode_start)
+        # Raw subscriptions and a refilled command payload (lfd_nodes.bag.cdr_fast), as in
+        # ft_filter and haptic: rclpy's message objects cost ~20-40 µs a JointState each way.
         if self.cfg.mode == "gmra_position":
             self.sync = ExactStampSync(2, self.on_wrench_and_q)
+            self._js_view = JointStateView()
             self.loop.subscribe(WrenchStamped, topics.FT_COMPENSATED, qos.STREAM,
-                                lambda m: self.sync.add(0, stamp_to_ns(m.header.stamp), m))
+                                self.sync.raw_input(0, wrench_view, self._undecodable), raw=True)
             self.loop.subscribe(JointState, topics.JOINT_STATES, qos.STREAM,
-                                lambda m: self.sync.add(1, stamp_to_ns(m.header.stamp), m))
+                                self.sync.raw_input(1, self._js_view.read, self._undecodable), raw=True)
         elif self.cfg.mode == "impedance":
             from lfd_nodes.nodes.controller_impedance import ImpedanceIO
 
             self.impedance = ImpedanceIO(self, self.policy, input_frame=self.cfg.input_frame)
         else:
-            self.loop.subscribe(WrenchStamped, topics.FT_COMPENSATED, qos.STREAM, self.on_wrench)
+            self.loop.subscribe(WrenchStamped, topics.FT_COMPENSATED, qos.STREAM, self.on_wrench, raw=True)
         self.pub = self.create_publisher(JointState, topics.JOINT_COMMAND, qos.STREAM)
         self.loop.create_sim_timer(1.0 / self.cfg.control_rate_hz, self.on_control_cycle)
         n = len(ARM_JOINTS)
-        self._cmd = JointState()
-        self._cmd.name = list(ARM_JOINTS)
-        self._cmd.position = [NAN] * n
-        self._cmd.effort = [NAN] * n
+        proto = JointState()
+        proto.name = list(ARM_JOINTS)
+        proto.position, proto.velocity, proto.effort = [NAN] * n, [0.0] * n, [NAN] * n
+        self._cmd = joint_state_template(serialize_message(proto))   # effort stays NaN
+        self._nan = [NAN] * n
         self._zero = [0.0] * n
         self.answered = 0
         self.rejected = 0
@@ -222,11 +228,22 @@ class ControllerNode(Node):
                 f"rejected {topics.FT_COMPENSATED} sample stamped {stamp_ns} ns: {rejection.reason}; "
                 f"{action} ({self.rejected} rejected so far)")
 
-    def on_wrench(self, msg: WrenchStamped):
-        stamp_ns = stamp_to_ns(msg.header.stamp)
-        f, t = msg.wrench.force, msg.wrench.torque
-        wrench = (f.x, f.y, f.z, t.x, t.y, t.z)
-        rejection = self.validator.check(stamp_ns, msg.header.frame_id, wrench)
+    def _undecodable(self, error):
+        self._log_rejection(None, Rejection("decode", f"undecodable input: {error}", answer=False))
+
+    def _command(self, stamp_ns: int, position, velocity):
+        """Publish one ``robot/joint_command`` (both runs written every time: the template keeps
+        what it was last filled with)."""
+        self.pub.publish(self._cmd.fill(stamp_ns, position=position, velocity=velocity))
+
+    def on_wrench(self, cdr: bytes):
+        """Modes gmra, rules, random: one compensated-wrench sample (raw CDR) → one command."""
+        try:
+            stamp_ns, frame_id, wrench = wrench_view(cdr)
+        except CdrDecodeError as e:
+            self._undecodable(e)
+            return
+        rejection = self.validator.check(stamp_ns, frame_id, wrench)
         if rejection is None:
             velocity = self.policy.update(stamp_ns, wrench).tolist()
             if self.watchdog.feed(stamp_ns):
@@ -236,47 +253,36 @@ class ControllerNode(Node):
             if not rejection.answer:
                 return
             velocity = self._zero
-        cmd = self._cmd
-        cmd.header.stamp = msg.header.stamp
-        cmd.velocity = velocity
-        self.pub.publish(cmd)
+        self._command(stamp_ns, self._nan, velocity)
         self.answered += 1
 
     def on_wrench_and_q(self, stamp_ns: int, msgs):
-        """Mode gmra_position: one tick's wrench and joint states (same stamp)."""
-        msg, js = msgs
-        f, t = msg.wrench.force, msg.wrench.torque
-        wrench = (f.x, f.y, f.z, t.x, t.y, t.z)
-        rejection = self.validator.check(stamp_ns, msg.header.frame_id, wrench)
+        """Mode gmra_position: one tick's wrench and joint states (same stamp), as decoded by
+        ``wrench_view`` and ``JointStateView.read``."""
+        (_, frame_id, wrench), (_, _, names, position, _, _) = msgs
+        rejection = self.validator.check(stamp_ns, frame_id, wrench)
         target = None
         if rejection is None:
             try:
-                q = [js.position[list(js.name).index(j)] for j in ARM_JOINTS]
+                q = [float(position[names.index(j)]) for j in ARM_JOINTS]
             except (ValueError, IndexError):
-                from lfd_nodes.control.gmra_policy import Rejection
                 rejection = Rejection("joints", f"joint_states lacks some of {list(ARM_JOINTS)}: "
-                                      f"names {list(js.name)}", answer=True)
+                                      f"names {list(names)}", answer=True)
             else:
                 if all(math.isfinite(v) for v in q):
                     target = self.policy.update(stamp_ns, wrench, q)
                     if self.watchdog.feed(stamp_ns):
                         self.get_logger().info(f"input resumed at {stamp_ns} ns")
                 else:
-                    from lfd_nodes.control.gmra_policy import Rejection
                     rejection = Rejection("non_finite", f"non-finite joint positions {q}", answer=True)
         if rejection is not None:
             self._log_rejection(stamp_ns, rejection)
             if not rejection.answer:
                 return
-        cmd = JointState()
-        cmd.name = list(ARM_JOINTS)
-        cmd.header.stamp = msg.header.stamp
         if target is None:
-            cmd.position, cmd.velocity = [NAN] * len(ARM_JOINTS), self._zero
+            self._command(stamp_ns, self._nan, self._zero)
         else:
-            cmd.position, cmd.velocity = target.tolist(), [NAN] * len(ARM_JOINTS)
-        cmd.effort = [NAN] * len(ARM_JOINTS)
-        self.pub.publish(cmd)
+            self._command(stamp_ns, target.tolist(), self._nan)
         self.answered += 1
 
     def on_control_cycle(self, now_ns: int):
@@ -290,10 +296,7 @@ class ControllerNode(Node):
                 f"watchdog: no usable {topics.FT_COMPENSATED} input for {age_ms:.1f} ms of sim time "
                 f"(last stamped {self.watchdog.last_ns} ns, timeout {1e3 * self.cfg.watchdog_s:g} ms); "
                 "commanding zero velocity until input resumes")
-        cmd = self._cmd
-        ns_to_stamp(now_ns, cmd.header.stamp)
-        cmd.velocity = self._zero
-        self.pub.publish(cmd)
+        self._command(now_ns, self._nan, self._zero)
         self.watchdog_commands += 1
 
     def run(self):

@@ -25,7 +25,6 @@ from sensor_msgs.msg import JointState
 
 from lfd_nodes import topics
 from lfd_nodes.bag.cdr_fast import JointStateView, wrench_template, wrench_view
-from lfd_nodes.bag.errors import CdrDecodeError
 from lfd_nodes.nodes import qos
 from lfd_nodes.nodes.runtime import (ExactStampSync, NodeLoop, run_node, spin_reporting_stalls,
                                      wait_for_matched_subscribers)
@@ -62,7 +61,7 @@ class FTFilterNode(Node):
         self.get_logger().info(
             f"tool from {path}: {self.core.calibration.tool.mass:.3f} kg; filter {g('filter')} "
             f"(group delay {1e3 * self.core.group_delay_s:.1f} ms)")
-        self.loop = NodeLoop(self)
+        self.loop = NodeLoop(self, reads_clock=False)  # stamps from its inputs (runtime.NodeLoop)
         self.pub = self.create_publisher(WrenchStamped, topics.FT_COMPENSATED, qos.STREAM)
         self.sync = ExactStampSync(2, self.on_pair)
         self.loop.follow_episodes(self.on_episode_start)
@@ -70,9 +69,9 @@ class FTFilterNode(Node):
         # rclpy's message conversions were the larger part of this node's work.
         self._js_view = JointStateView()
         self.loop.subscribe(WrenchStamped, topics.FT_RAW, qos.STREAM,
-                            self._raw_input(0, wrench_view), raw=True)
+                            self.sync.raw_input(0, wrench_view, self._undecodable), raw=True)
         self.loop.subscribe(JointState, topics.JOINT_STATES, qos.STREAM,
-                            self._raw_input(1, self._js_view.read), raw=True)
+                            self.sync.raw_input(1, self._js_view.read, self._undecodable), raw=True)
         out = WrenchStamped()
         out.header.frame_id = topics.FRAME_FT_BASE_ALIGNED
         proto = serialize_message(out)
@@ -86,19 +85,6 @@ class FTFilterNode(Node):
         self.sync.reset()
         self._last = np.zeros(6)
 
-    def _raw_input(self, slot: int, read):
-        """Callback adding a raw payload, decoded by ``read`` to ``(stamp, ...)``, to the sync.
-        A payload that does not decode is rejected with a logged reason; its
-        tick is then answered only if its other input is lost too (ExactStampSync)."""
-        def callback(cdr: bytes):
-            try:
-                decoded = read(cdr)
-            except CdrDecodeError as e:
-                self._log_rejection(None, InputRejected(f"undecodable input: {e}"))
-                return
-            self.sync.add(slot, decoded[0], decoded)
-        return callback
-
     def _joint_vectors(self, js):
         """``js``: ``(stamp, frame_id, names, position, velocity, effort)``."""
         names, position, velocity = js[2], js[3], js[4]
@@ -110,6 +96,11 @@ class FTFilterNode(Node):
             raise InputRejected(f"joint_states lacks {missing or 'velocities'}")
         return ([position[index[n]] for n in self.joint_names],
                 [velocity[index[n]] for n in self.joint_names])
+
+    def _undecodable(self, e):
+        """An input payload that does not decode: rejected with a logged reason; its tick is
+        then answered only if its other input is lost too (ExactStampSync.raw_input)."""
+        self._log_rejection(None, InputRejected(f"undecodable input: {e}"))
 
     def _log_rejection(self, stamp_ns, e):
         self._rejected += 1

@@ -77,7 +77,7 @@ class HapticNode(Node):
         desc = rig_description(g("rig"))
         self.dt_ns = int(round(desc.dt * 1e9))
         self.joint_names = list(desc.joint_names)
-        self.loop = NodeLoop(self)
+        self.loop = NodeLoop(self, reads_clock=False)  # stamps from its inputs (runtime.NodeLoop)
         self.pub_cmd = self.create_publisher(JointState, topics.JOINT_COMMAND, qos.STREAM)
         self.pub_pose = self.create_publisher(PoseStamped, topics.HAPTIC_POSE, qos.STREAM)
         self.loop.follow_episodes(self.on_episode_start)
@@ -101,9 +101,11 @@ class HapticNode(Node):
             self.sync = ExactStampSync(3, self.on_task_tick, required=self._task_required,
                                        optional={2})
             self.loop.subscribe(WrenchStamped, topics.FT_COMPENSATED, qos.STREAM,
-                                self._raw_input(0, wrench_view, "ft_sensor/compensated"), raw=True)
+                                self.sync.raw_input(0, wrench_view, self._undecodable("ft_sensor/compensated")),
+                                raw=True)
             self.loop.subscribe(JointState, topics.JOINT_STATES, qos.STREAM,
-                                self._raw_input(1, self._js_view.read, "joint_states"), raw=True)
+                                self.sync.raw_input(1, self._js_view.read, self._undecodable("joint_states")),
+                                raw=True)
             self.loop.subscribe(PointStamped, self.task_topic, qos.STREAM,
                                 lambda m: self.sync.add(2, stamp_to_ns(m.header.stamp), m))
         cmd = JointState()
@@ -157,16 +159,8 @@ class HapticNode(Node):
         if self.mode in TASK_TOPIC:
             self.sync.reset()
 
-    def _raw_input(self, slot: int, read, topic: str):
-        """Callback adding a raw payload, decoded by ``read``, to the tick sync."""
-        def callback(cdr: bytes):
-            try:
-                decoded = read(cdr)
-            except CdrDecodeError as e:
-                self._reject(f"{topic}: {e}")
-                return
-            self.sync.add(slot, decoded[0], decoded)
-        return callback
+    def _undecodable(self, topic: str):
+        return lambda e: self._reject(f"{topic}: {e}")
 
     def _reject(self, why: str):
         self._bad_input += 1

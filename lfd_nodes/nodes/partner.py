@@ -65,7 +65,7 @@ class PartnerNode(Node):
             raise ValueError(f"task_every must be >= 1, got {self.task_every}")
         self.people = TablePeople(profile=g("profile"), teacher=self.role == "demonstration")
         self.tracker = SceneTracker(thread_turns=float(g("thread_turns")))
-        self.loop = NodeLoop(self)
+        self.loop = NodeLoop(self, reads_clock=False)  # stamps from its inputs (runtime.NodeLoop)
         self.loop.follow_episodes(self.on_episode_start)
         self.sync = ExactStampSync(3, self.on_tick, required=self._required)
         self.loop.subscribe(JointState, topics.JOINT_STATES, qos.STREAM,

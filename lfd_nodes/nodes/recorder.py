@@ -131,7 +131,7 @@ class RecorderNode(Node):
                              f"100 ms crash bound and the sim's lead), got {self.batch_s}")
         os.makedirs(self.output_dir, exist_ok=True)
         self.sha = git_sha()
-        self.loop = NodeLoop(self)
+        self.loop = NodeLoop(self, reads_clock=False)  # logs by header stamps, reads no clock (runtime.NodeLoop)
         self.bags: list[_Bag] = []      # open bags, oldest first
         self._seq: dict[str, int] = {}  # topic -> last publication sequence number
         self._seq_gaps: dict[str, int] = {}

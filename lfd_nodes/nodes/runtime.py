@@ -38,7 +38,11 @@ from rclpy.subscription import Subscription
 from lfd_nodes.launch import LaunchError, check_security_env
 
 
-SERVICE_POLL_S = 0.02  # s between two polls of the node's services
+# s between two polls of the node's services (a request waits at most this long). A poll over the
+# seven parameter services costs ~100 µs here (measured 2026-12-20: 99-113 µs), so 0.02 s cost each
+# node ~0.5 % of a core; 0.1 s costs 0.1 %, and 100 ms is nothing to a person or script calling
+# ~/start, ~/stop or ~/learn.
+SERVICE_POLL_S = 0.1
 
 
 @dataclass
@@ -74,10 +78,25 @@ class NodeLoop:
     ----------
     node : rclpy.node.Node
         The node whose subscriptions, services and guard conditions are served.
+    reads_clock : bool, default True
+        False for a node that reads no clock: every output carries the stamp of
+        the input it answers (DESIGN.md §3) and nothing calls
+        ``node.get_clock()``. rclpy's time source then stops following
+        ``/clock`` (``use_sim_time`` stays declared as the launcher set it):
+        in lockstep ``/clock`` comes every tick, and each sample delivered costs
+        the process a wake of Fast DDS's receive thread for nothing — one of
+        the ~5-7 voluntary switches a tick of the filter and of the recorder
+        (``bench/bench_graph_trial.py``; README "Benchmarks"). The node's clock
+        is then the system clock, and a sim-time timer is refused.
     """
 
-    def __init__(self, node):
+    def __init__(self, node, *, reads_clock: bool = True):
         self.node = node
+        self.reads_clock = bool(reads_clock)
+        if not self.reads_clock:
+            time_source = getattr(node, "_time_source", None)
+            if time_source is not None and time_source.ros_time_is_active:
+                time_source.ros_time_is_active = False   # destroys the /clock subscription
         self._context = node.context
         self._sigint_gc = _SigintGuard(self._context)
         self._wake_gc = node.create_guard_condition(lambda: None)
@@ -137,6 +156,9 @@ class NodeLoop:
         """Call ``callback(now_ns)`` every ``period_s`` of the node's ROS clock
         (sim time when ``use_sim_time`` is true). The first call is one period
         after the clock first reads non-zero."""
+        if not self.reads_clock:
+            raise RuntimeError(f"node {self.node.get_name()!r}: a sim-time timer needs the clock "
+                               "(NodeLoop(reads_clock=False) stopped following /clock)")
         timer = _SimTimer(period_ns=int(round(period_s * 1e9)), callback=callback)
         self._timers.append(timer)
         return timer
@@ -370,6 +392,23 @@ class ExactStampSync:
 
     def _needed(self, slot: int, stamp_ns: int) -> bool:
         return self.required is None or self.required(slot, stamp_ns)
+
+    def raw_input(self, slot: int, read, on_undecodable):
+        """A ``raw=True`` subscription callback feeding ``slot``: ``read(cdr)``
+        (:mod:`lfd_nodes.bag.cdr_fast`) decodes the payload to ``(stamp_ns, ...)``,
+        which is added under its stamp; a payload that does not decode goes to
+        ``on_undecodable(error)`` (log it) and is not added, so its tick is
+        answered only once the slot is known to have lost it (see the class)."""
+        from lfd_nodes.bag.errors import CdrDecodeError
+
+        def callback(cdr: bytes):
+            try:
+                decoded = read(cdr)
+            except CdrDecodeError as e:
+                on_undecodable(e)
+                return
+            self.add(slot, decoded[0], decoded)
+        return callback
 
     def add(self, slot: int, stamp_ns: int, msg) -> None:
         if stamp_ns <= self._last_done:
