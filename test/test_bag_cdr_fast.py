@@ -5,10 +5,12 @@ import numpy as np
 import pytest
 from geometry_msgs.msg import WrenchStamped
 from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from lfd_nodes.bag.cdr import _joint_state_layout
-from lfd_nodes.bag.cdr_fast import JointStateView, joint_state_template, wrench_template, wrench_view
+from lfd_nodes.bag.cdr_fast import (JointStateView, clock_template, joint_state_template, wrench_template,
+                                    wrench_view)
 from lfd_nodes.bag.errors import CdrDecodeError
 
 NAMES = [f"joint_{i}" for i in range(1, 7)]
@@ -100,3 +102,16 @@ def test_wrench_view_reads_any_frame_and_refuses_a_truncated_payload():
         assert (stamp, got_frame, vals) == (5 * 10**9 + 9, frame, (1.5, 0.0, 0.0, 0.0, 0.0, -2.25))
     with pytest.raises(CdrDecodeError):
         wrench_view(serialize_message(w)[:30])
+
+
+def test_clock_template_is_what_rclpy_serializes():
+    t = clock_template(serialize_message(Clock()))
+    for stamp_ns in (10**9, 10**9 + 1, 123 * 10**9 + 999_999_999):
+        c = Clock()
+        c.clock.sec, c.clock.nanosec = divmod(stamp_ns, 10**9)
+        ours = t.fill(stamp_ns)
+        assert ours == serialize_message(c)
+        back = deserialize_message(ours, Clock)
+        assert (back.clock.sec, back.clock.nanosec) == divmod(stamp_ns, 10**9)
+    with pytest.raises(CdrDecodeError):
+        clock_template(serialize_message(Clock()) + b"\0\0\0\0")

@@ -7,7 +7,8 @@ numbers change. rclpy converts each message to and from a Python object
 (~20-40 µs per JointState here); these helpers read and write the numbers
 in place:
 
-- :class:`Template` (:func:`joint_state_template`, :func:`wrench_template`):
+- :class:`Template` (:func:`joint_state_template`, :func:`wrench_template`,
+  :func:`clock_template`):
   from one payload serialized by rclpy (its layout, encapsulation options
   included; alignment padding zeroed), write the stamp and the float64
   fields of each later message into a copy;
@@ -31,7 +32,7 @@ from .errors import CdrDecodeError
 
 _NS = 1_000_000_000
 
-__all__ = ["Template", "joint_state_template", "wrench_template", "JointStateView", "wrench_view",
+__all__ = ["Template", "clock_template", "joint_state_template", "wrench_template", "JointStateView", "wrench_view",
            "header_stamp_ns"]
 
 
@@ -80,6 +81,14 @@ def joint_state_template(payload: bytes) -> Template:
     """A :class:`Template` of a JointState payload; fields ``position``, ``velocity``, ``effort``."""
     _, _, _, fields, spans, _ = _joint_state_layout(payload, record_spans=True)
     return Template(payload, dict(zip(("position", "velocity", "effort"), fields)), spans)
+
+
+def clock_template(payload: bytes) -> Template:
+    """A :class:`Template` of a ``rosgraph_msgs/Clock`` payload (encapsulation and the stamp: no
+    other field)."""
+    if len(payload) != 12:
+        raise CdrDecodeError(f"a rosgraph_msgs/Clock payload has 12 bytes, got {len(payload)}")
+    return Template(payload, {})
 
 
 def wrench_template(payload: bytes) -> Template:

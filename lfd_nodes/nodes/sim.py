@@ -50,10 +50,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from lfd_nodes import topics
-from lfd_nodes.bag.cdr_fast import joint_state_template, wrench_template
+from lfd_nodes.bag.cdr_fast import (JointStateView, clock_template, joint_state_template, wrench_template,
+                                    wrench_view)
+from lfd_nodes.bag.errors import CdrDecodeError
 from lfd_nodes.episode import EpisodeNotice
 from lfd_nodes.nodes import qos
-from lfd_nodes.nodes.runtime import NodeLoop, ns_to_stamp, run_node, stamp_to_ns
+from lfd_nodes.nodes.runtime import NodeLoop, ns_to_stamp, run_node
 from lfd_nodes.sim import make_rig
 from lfd_nodes.sim.rig import CommandError, resolve_joint_command
 
@@ -74,7 +76,8 @@ class CommandInput:
 
     name: str
     topic: str
-    parse: object          # msg -> value (raises CommandError)
+    read: object           # raw CDR -> (stamp_ns, frame_id, ...) (lfd_nodes.bag.cdr_fast; CdrDecodeError)
+    parse: object          # what read gave -> value (raises CommandError)
     apply: object          # value -> None (into the rig)
     hold: object           # () -> the safe value of a stale input
     sub: object = None
@@ -87,23 +90,20 @@ class CommandInput:
     last_log: float = 0.0
 
 
-def _wrench6(msg) -> np.ndarray:
-    f, t = msg.wrench.force, msg.wrench.torque
-    return np.array([f.x, f.y, f.z, t.x, t.y, t.z])
-
-
 def make_inputs(rig) -> dict:
-    """The :class:`CommandInput` of each input in ``rig.accepts``."""
+    """The :class:`CommandInput` of each input in ``rig.accepts``. Commands are taken as raw
+    CDR and read by :mod:`lfd_nodes.bag.cdr_fast` (rclpy's JointState object cost ~15 µs a
+    tick more, measured 2026-12-20: 22.5 against 7.6 µs)."""
     frames = getattr(rig, "input_frames", {})
 
     def wrench_parser(name):
         allowed = frames.get(name)
 
-        def parse(msg):
-            w = _wrench6(msg)
+        def parse(decoded):
+            _, frame, w = decoded
+            w = np.array(w)
             if not np.all(np.isfinite(w)):
                 raise CommandError(f"{name} contains a non-finite value: {w.tolist()}")
-            frame = msg.header.frame_id
             if allowed is not None and frame not in allowed:
                 raise CommandError(f"{name} frame_id {frame!r} is not one of {list(allowed)}")
             return w, frame
@@ -116,21 +116,23 @@ def make_inputs(rig) -> dict:
         topic = INPUT_TOPICS[name][0]
         if name == "joint_command":
             inputs[name] = CommandInput(
-                name, topic,
-                parse=lambda m: resolve_joint_command(rig.joint_names, m.name, m.position, m.velocity),
+                name, topic, read=JointStateView().read,
+                parse=lambda d: resolve_joint_command(rig.joint_names, d[2], d[3], d[4]),
                 apply=rig.apply_joint_command, hold=rig.hold_command)
         elif name == "wrench_command":
             inputs[name] = CommandInput(
-                name, topic, parse=wrench_parser(name),
+                name, topic, read=wrench_view, parse=wrench_parser(name),
                 apply=lambda v: rig.apply_wrench_command(None) if v is None else rig.apply_wrench_command(*v),
                 hold=lambda: rig.hold_input("wrench_command"))
         elif name == "partner_wrench":
             inputs[name] = CommandInput(
-                name, topic, parse=wrench_parser(name), apply=lambda v: rig.apply_partner_wrench(*v),
+                name, topic, read=wrench_view, parse=wrench_parser(name),
+                apply=lambda v: rig.apply_partner_wrench(*v),
                 hold=lambda: (rig.hold_input("partner_wrench"), "table"))
         else:
             inputs[name] = CommandInput(
-                name, topic, parse=wrench_parser(name), apply=lambda v: rig.apply_teacher_wrench(*v),
+                name, topic, read=wrench_view, parse=wrench_parser(name),
+                apply=lambda v: rig.apply_teacher_wrench(*v),
                 hold=lambda: (rig.hold_input("teacher_wrench"), frames.get(name, ("",))[0]))
     return inputs
 
@@ -273,11 +275,11 @@ class SimNode(Node):
                                  f"(it accepts {list(self.inputs)})")
         for inp in self.inputs.values():
             inp.sub = self.loop.subscribe(INPUT_TOPICS[inp.name][1], inp.topic, qos.STREAM,
-                                          lambda msg, inp=inp: self.on_command(inp, msg))
+                                          lambda cdr, inp=inp: self.on_command(inp, cdr), raw=True)
         self.loop.subscribe(String, topics.RECORDER_PROGRESS, qos.STREAM, self.on_recorder_progress)
         self._recorder_progress: dict[str, int] = {}
 
-        self._msg_clock = Clock()
+        self._clock_template = clock_template(serialize_message(Clock()))
         self._msg_joints = JointState()
         self._msg_joints.header.frame_id = topics.FRAME_BASE
         self._msg_joints.name = list(self.rig.joint_names)
@@ -294,19 +296,24 @@ class SimNode(Node):
         self.finished = False
 
     # -- commands -------------------------------------------------------------------
-    def on_command(self, inp: CommandInput, msg):
-        stamp = stamp_to_ns(msg.header.stamp)
+    def on_command(self, inp: CommandInput, cdr: bytes):
+        stamp = None
         try:
+            try:
+                decoded = inp.read(cdr)
+            except CdrDecodeError as e:
+                raise CommandError(f"undecodable payload: {e}") from None
+            stamp = decoded[0]
             if stamp < self._episode_start_ns:
                 return  # answers a tick of an earlier episode
-            value = inp.parse(msg)
+            value = inp.parse(decoded)
         except CommandError as e:
             inp.rejected += 1
             now = time.monotonic()
             if now - inp.last_log > 1.0:
                 inp.last_log = now
                 self.get_logger().warning(
-                    f"rejected {inp.topic} stamped {stamp} ns: {e} "
+                    f"rejected {inp.topic} stamped {stamp if stamp is not None else '?'} ns: {e} "
                     f"({inp.rejected} rejected so far)")
             return
         if self.cfg.pacing == "lockstep":
@@ -362,9 +369,7 @@ class SimNode(Node):
         self.published[topic] = self.published.get(topic, 0) + 1
 
     def _publish_tick(self, stamp_ns: int, local_tick: int):
-        self._msg_clock.clock.sec = stamp_ns // 1_000_000_000
-        self._msg_clock.clock.nanosec = stamp_ns % 1_000_000_000
-        self.pub_clock.publish(self._msg_clock)
+        self.pub_clock.publish(self._clock_template.fill(stamp_ns))   # raw: 3.5 µs against 7 µs typed
         frame = self.rig.read_sensors()
         # Refilled CDR payloads (lfd_nodes.bag.cdr_fast: rclpy's layout, zeroed padding):
         # converting a JointState to C and serializing it cost ~25 µs a tick.
