@@ -143,3 +143,44 @@ def test_wait_for_matched_subscribers_blocks_until_matched_or_times_out():
     assert wait_for_matched_subscribers(Pub([0]), 0, log, timeout_s=0.0)   # nothing wanted
     assert not wait_for_matched_subscribers(Pub([1]), 2, log, timeout_s=0.02)
     assert "1 matched subscriber(s)" in log.lines[-1] and "2 wanted" in log.lines[-1]
+
+
+def test_matched_waits_parses_the_nodes_wait_for_topics_and_names_what_is_wrong():
+    from lfd_nodes.nodes.runtime import matched_waits
+
+    cmd, pose = object(), object()
+    pubs = {"robot/joint_command": cmd, "haptic/device_pose": pose}
+    assert matched_waits("{}", pubs) == [] and matched_waits("", pubs) == []
+    assert matched_waits('{"robot/joint_command": 2, "haptic/device_pose": 1}', pubs) == [(cmd, 2), (pose, 1)]
+    for bad, words in [('{"task/ball": 1}', "does not publish"), ('{"robot/joint_command": -1}', ">= 0"),
+                       ('{"robot/joint_command": 1.5}', "integer"), ('{"robot/joint_command": true}', "integer"),
+                       ("[1]", "JSON object"), ("{nope", "not JSON")]:
+        with pytest.raises(ValueError, match=words):
+            matched_waits(bad, pubs)
+
+
+def test_answer_waits_count_every_reader_of_each_teacher_output():
+    import json
+
+    from lfd_nodes.jobs.record import answer_waits
+    from lfd_nodes.launch import load_config
+
+    def waits(rig, recorded=None):
+        cfg = load_config(rig)
+        w = answer_waits(rig, recorded if recorded is not None else cfg["recorder"]["topics"], cfg)
+        return {k: (json.loads(v["wait_for_topics"]) if "wait_for_topics" in v else v) for k, v in w.items()}
+
+    # arm: the sim and the recorder take the commands; the recorder alone the device pose
+    w = waits("arm")
+    assert w["haptic"] == {"robot/joint_command": 2, "haptic/device_pose": 1}
+    assert w["ft_filter"] == {"wait_for_subscribers": 0}          # compensated is not recorded there
+    # ball_in_box: the rendered feedback is recorded too; the filter feeds the person and the recorder
+    w = waits("ball_in_box")
+    assert w["haptic"] == {"robot/joint_command": 2, "haptic/device_pose": 1, "haptic/feedback": 1}
+    assert w["ft_filter"] == {"wait_for_subscribers": 2}
+    # table_assembly: both people's wrenches go to the sim and the recorder; nobody feels the sensor
+    w = waits("table_assembly")
+    assert w["partner"] == {"partner/wrench": 2, "teacher/wrench": 2}
+    assert w["ft_filter"] == {"wait_for_subscribers": 1}
+    # a trial that records only the commands
+    assert waits("ball_in_box", ["robot/joint_command"])["haptic"] == {"robot/joint_command": 2}

@@ -21,7 +21,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -298,7 +298,7 @@ def run_trials(out, actors, initial_conditions, *, seed: int, cap_s: float, rig:
         (the position controller takes q(t)), waited for by the sim.
     extra_sim : more sim parameters (e.g. the pouring rig's ``task_every``).
     """
-    from lfd_nodes.jobs.record import run_episodes, summarize
+    from lfd_nodes.jobs.record import answer_waits, run_episodes, summarize
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -307,6 +307,11 @@ def run_trials(out, actors, initial_conditions, *, seed: int, cap_s: float, rig:
     log_dir = Path(log_dir or out / "logs")
     cfg = load_config(rig)
     n_actors = len(actors)
+    # A teleoperating teacher answers once the sim and the recorder have matched its commands
+    # (jobs.record.answer_waits says why); a controller gets its wait_for_subscribers from
+    # eval.methods.
+    teacher_wait = answer_waits(rig, topics or TRIAL_TOPICS, cfg)["haptic"]
+    actors = [replace(a, params={**teacher_wait, **a.params}) if a.node == "haptic" else a for a in actors]
     from lfd_nodes.jobs.ball_in_box import ensure_calibration
     from lfd_nodes.jobs.record import ensure_domain_id
 

@@ -19,6 +19,7 @@ import sys
 import time
 from pathlib import Path
 
+from lfd_nodes import topics
 from lfd_nodes.launch import Graph, LaunchError, NodeSpec, load_config
 
 # Ground truth the teacher watches: the sim waits for the teacher and the recorder on it.
@@ -30,6 +31,32 @@ RELAYED = {"ball_in_box": ["ft_sensor/raw", "ft_sensor/compensated"],
            "table_assembly": ["ft_sensor/raw"]}   # the people do not feel the sensor: the recorder alone takes compensated
 TEACHERS = {"arm": ["haptic"], "ball_in_box": ["ft_filter", "haptic"], "pouring": ["ft_filter", "haptic"],
             "table_assembly": ["ft_filter", "partner"]}
+
+
+def answer_waits(rig: str, recorded, cfg: dict) -> dict:
+    """Parameters that hold each teacher node's first answer until every reader of its outputs
+    has matched them (:func:`lfd_nodes.nodes.runtime.wait_for_matched_subscribers`): the sim
+    for commands, the recorder for what it records, the teleoperator for the filtered wrench.
+
+    Without them the sim's start check (the subscriptions *it* has discovered, then a 0.5 s
+    settle) was all that stood between a loaded machine and a bag without its first commands:
+    ``test_lockstep_records_identical_payloads_twice`` failed 4 times in 12 beside a trial graph
+    (2026-12-20), one bag of a pair lacking ``robot/joint_command`` and ``haptic/device_pose``
+    for a whole episode, and the recorder counted nothing lost (it counts from the first sample
+    it got). ``recorded``: the recorder's topics; ``cfg``: the rig's config."""
+    rec = {t.lstrip("/") for t in recorded}
+    r = lambda topic: int(topic in rec)  # noqa: E731
+    haptic = {topics.JOINT_COMMAND: 1 + r(topics.JOINT_COMMAND)}
+    for topic in (topics.HAPTIC_POSE,) + (() if cfg.get("haptic", {}).get("mode", "joint_space") == "joint_space"
+                                           else (topics.HAPTIC_FEEDBACK,)):
+        if r(topic):
+            haptic[topic] = 1
+    partner = {topics.PARTNER_WRENCH: 1 + r(topics.PARTNER_WRENCH),
+               topics.TEACHER_WRENCH: 1 + r(topics.TEACHER_WRENCH)}
+    felt = int("haptic" in TEACHERS.get(rig, []) and topics.FT_COMPENSATED in RELAYED.get(rig, []))
+    return {"haptic": {"wait_for_topics": json.dumps(haptic, sort_keys=True)},
+            "partner": {"wait_for_topics": json.dumps(partner, sort_keys=True)},
+            "ft_filter": {"wait_for_subscribers": r(topics.FT_COMPENSATED) + felt}}
 
 
 class EpisodeMonitor:
@@ -133,15 +160,18 @@ def record(rig: str, out: Path, *, episodes: int, seed: int, pacing: str, durati
         run_config["extra_nodes"] = [{"node": n.node, "name": n.name, "params": n.params,
                                       "remaps": n.remaps} for n, _ in extra_nodes]
     recorder_params = {"output_dir": str(out), "config_json": json.dumps(run_config, sort_keys=True)}
-    if extra_topics:
-        from lfd_nodes.nodes.recorder import DEFAULT_TOPICS
+    from lfd_nodes.nodes.recorder import DEFAULT_TOPICS
 
-        recorder_params["topics"] = list(cfg.get("recorder", {}).get("topics", DEFAULT_TOPICS)) + extra_topics
+    recorded = list(cfg.get("recorder", {}).get("topics", DEFAULT_TOPICS))
+    if extra_topics:
+        recorded += extra_topics
+        recorder_params["topics"] = recorded
+    waits = answer_waits(rig, recorded, cfg)
     t0 = time.monotonic()
     specs = [NodeSpec("recorder", params=recorder_params)]
     for t in teachers:
         params = {"haptic": extra_teacher, "partner": extra_teacher, "ft_filter": extra_filter}.get(t) or {}
-        specs.append(NodeSpec(t, params=params))
+        specs.append(NodeSpec(t, params={**waits[t], **params}))
     specs += [spec for spec, _ in extra_nodes]
     monitor = run_episodes(rig, specs, NodeSpec("sim", params=sim_params), log_dir=log_dir,
                            timeout_s=timeout_s, what="recording")

@@ -145,7 +145,8 @@ def run_reproduction(out: Path, model: Path, initial_conditions, extras, *, seed
     recorder = NodeSpec("recorder", params={
         "output_dir": str(out), "topics": TRIAL_TOPICS, "name_template": "trial_{index:03d}.mcap",
         "config_json": json.dumps(run_config, sort_keys=True, default=str)})
-    actors = [NodeSpec("partner", params={"role": "reproduction"}),
+    actors = [NodeSpec("partner", params={"role": "reproduction",  # its wrench: sim + recorder
+                                          "wait_for_topics": json.dumps({"partner/wrench": 2})}),
               NodeSpec("controller", params={"mode": "impedance", "model": str(model), "leg_gate": float(leg_gate),
                                                "wait_for_subscribers": 2})]  # its commands: sim + recorder
     # the filter answers once the controller and the recorder have matched its output

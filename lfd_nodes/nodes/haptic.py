@@ -40,8 +40,8 @@ from lfd_nodes import topics
 from lfd_nodes.bag.cdr_fast import JointStateView, joint_state_template, wrench_template, wrench_view
 from lfd_nodes.bag.errors import CdrDecodeError
 from lfd_nodes.nodes import qos
-from lfd_nodes.nodes.runtime import (ExactStampSync, NodeLoop, ns_to_stamp, run_node,
-                                    spin_reporting_stalls, stamp_to_ns)
+from lfd_nodes.nodes.runtime import (ExactStampSync, NodeLoop, matched_waits, ns_to_stamp, run_node,
+                                    spin_reporting_stalls, stamp_to_ns, wait_for_matched_subscribers)
 from lfd_nodes.sim.description import rig_description
 from lfd_nodes.teachers.joint_space import PROFILES, JointSpaceOperator
 
@@ -62,6 +62,9 @@ class HapticNode(Node):
         self.declare_parameter("profile", "", d(description="operator profile (joint_space: steady|quick|hesitant; ball_in_box: see teachers/ball_in_box.py); an episode notice's extra.operator_profile overrides it"))
         self.declare_parameter("drinks", 4, d(description="pouring: drinks per episode (a complete execution: 4)"))
         self.declare_parameter("pose_every", 10, d(description="publish haptic/device_pose every N ticks"))
+        self.declare_parameter("wait_for_topics", "{}", d(description=(
+            "JSON {topic: n} over our outputs: before answering any tick, wait until each has n matched "
+            "subscriptions (the sim and the recorder), so none of its first messages is lost")))
         g = lambda n: self.get_parameter(n).value  # noqa: E731
         self.mode = g("mode")
         if self.mode not in ("joint_space", *TASK_TOPIC):
@@ -120,6 +123,10 @@ class HapticNode(Node):
         self._pose.header.frame_id = DEVICE_FRAME
         self._ticks = 0
         self._index = {n: i for i, n in enumerate(self.joint_names)}
+        outputs = {topics.JOINT_COMMAND: self.pub_cmd, topics.HAPTIC_POSE: self.pub_pose}
+        if self.mode != "joint_space":
+            outputs[topics.HAPTIC_FEEDBACK] = self.pub_feedback
+        self._waits = matched_waits(g("wait_for_topics"), outputs)
         self._names_tuple = tuple(self.joint_names)
 
     def _make_operator(self, profile: str):
@@ -246,6 +253,8 @@ class HapticNode(Node):
         self.pub_pose.publish(p)
 
     def run(self):
+        for pub, n in self._waits:   # runtime.wait_for_matched_subscribers says why
+            wait_for_matched_subscribers(pub, n, self.get_logger())
         if self.mode in TASK_TOPIC:
             spin_reporting_stalls(self.loop, self.sync,
                                   [topics.FT_COMPENSATED, topics.JOINT_STATES, self.task_topic],

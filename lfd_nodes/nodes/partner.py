@@ -35,7 +35,8 @@ from sensor_msgs.msg import JointState
 
 from lfd_nodes import topics
 from lfd_nodes.nodes import qos
-from lfd_nodes.nodes.runtime import ExactStampSync, NodeLoop, run_node, spin_reporting_stalls, stamp_to_ns
+from lfd_nodes.nodes.runtime import (ExactStampSync, NodeLoop, matched_waits, run_node, spin_reporting_stalls,
+                                    stamp_to_ns, wait_for_matched_subscribers)
 from lfd_nodes.teachers.table_assembly import PROFILES, SCENARIOS, SceneTracker, TablePeople
 
 ROLES = ("demonstration", "reproduction")
@@ -53,6 +54,9 @@ class PartnerNode(Node):
         self.declare_parameter("scenario", "assemble", d(description=f"one of {list(SCENARIOS)}; an episode notice's extra.scenario overrides it"))
         self.declare_parameter("task_every", 10, d(description="the sim's task_every (ticks between task/... samples)"))
         self.declare_parameter("thread_turns", 3.0, d(description="the rig's thread_turns (turns to screw a leg home)"))
+        self.declare_parameter("wait_for_topics", "{}", d(description=(
+            "JSON {topic: n} over our outputs: before answering any tick, wait until each has n matched "
+            "subscriptions (the sim and the recorder), so none of its first messages is lost")))
         g = lambda n: self.get_parameter(n).value  # noqa: E731
         self.role = g("role")
         if self.role not in ROLES:
@@ -83,6 +87,10 @@ class PartnerNode(Node):
             self._teacher.header.frame_id = topics.FRAME_FLANGE_BASE_ALIGNED
         self._start_ns = 0
         self._warned = set()
+        outputs = {topics.PARTNER_WRENCH: self.pub_partner}
+        if self.pub_teacher is not None:
+            outputs[topics.TEACHER_WRENCH] = self.pub_teacher
+        self._waits = matched_waits(g("wait_for_topics"), outputs)
 
     def _required(self, slot: int, stamp_ns: int) -> bool:
         if slot == 0:
@@ -140,6 +148,8 @@ class PartnerNode(Node):
             self.pub_teacher.publish(m)
 
     def run(self):
+        for pub, n in self._waits:   # runtime.wait_for_matched_subscribers says why
+            wait_for_matched_subscribers(pub, n, self.get_logger())
         spin_reporting_stalls(self.loop, self.sync, [topics.JOINT_STATES, TASK_LEG, TASK_ASSEMBLY])
         self.loop.spin(None)
 

@@ -534,6 +534,29 @@ def wait_for_matched_subscribers(publisher, want: int, logger, timeout_s: float 
     return True
 
 
+def matched_waits(value: str, publishers: dict) -> list:
+    """``[(publisher, n)]`` from a node's ``wait_for_topics`` parameter, a JSON object
+    ``{topic: n}`` over the node's own ``publishers`` (``{topic: publisher}``), for
+    :func:`wait_for_matched_subscribers`; ValueError naming what is wrong."""
+    import json
+
+    try:
+        wanted = json.loads(value or "{}")
+    except ValueError as e:
+        raise ValueError(f"wait_for_topics is not JSON ({e}): {value!r}") from None
+    if not isinstance(wanted, dict):
+        raise ValueError(f"wait_for_topics must be a JSON object {{topic: n}}, got {value!r}")
+    waits = []
+    for topic, n in wanted.items():
+        if topic not in publishers:
+            raise ValueError(f"wait_for_topics names {topic!r}, which this node does not publish "
+                             f"(it publishes {sorted(publishers)})")
+        if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+            raise ValueError(f"wait_for_topics[{topic!r}] must be an integer >= 0, got {n!r}")
+        waits.append((publishers[topic], n))
+    return waits
+
+
 FASTDDS_PROFILE = os.path.join(os.path.dirname(__file__), "fastdds_profile.xml")
 
 
