@@ -1,6 +1,5 @@
 """Issue 3 checks as pure tests: the ball_in_box rig without the ball, the
 calibration job's tool, the ft_filter core (lfd_nodes.eval.compensation_check)."""
-import numpy as np
 import pytest
 
 from calibration_fixtures import calibrated

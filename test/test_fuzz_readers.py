@@ -13,7 +13,7 @@ from lfd_nodes.bag.dataset import DatasetError, load_dataset
 from lfd_nodes.bag.errors import BagError
 from lfd_nodes.bag.tools import bag_info, check_bag, recover_bag
 from lfd_nodes.learning.errors import ModelFileError
-from bag_fixtures import JOINTS, joint_cdr, wrench_cdr
+from bag_fixtures import joint_cdr, wrench_cdr
 
 SEED = 20130
 T0_NS, DT_NS = 1_000_000_000, 1_000_000

@@ -38,7 +38,9 @@ with one — when the host is quiet. It was not, in every timed run:
 * 2026-12-20 18:49 (f0, from scratch but for the recording, nothing else running, steal 2.4 %):
   63.7 min — learning 1.1, trials 62.3 (2 842 sim s with the 19-state pick, RTF 0.33-0.66);
 * 2026-12-20 21:00 (the same, steal 0.6 %): 62.5 min — learning 0.9, trials 61.4 (RTF 0.30-0.83;
-  the host ~3× slower from its tenth minute on with steal still below 1 %).
+  the host ~3× slower from its tenth minute on with steal still below 1 %);
+* 2026-12-21 00:04 (the same, after fewer wakes a tick, docs/ball_in_box_learning.md §11; steal
+  3.6 %): 61.1 min — learning 1.1, trials 59.7 (RTF 0.36-0.54), every outcome unchanged.
 
 So ≤ 60 min would hold on a quiet 2-core host (arithmetic from the graphs' RTF there) and has not
 been shown on this one. Trials already

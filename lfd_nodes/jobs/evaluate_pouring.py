@@ -342,7 +342,7 @@ def _targets(stats, t_stats):
 
 def _figures(results, data, hx, px, hmm, phmm, sel_idx, outcomes, trials_dir, teacher, dataset):
     from lfd_nodes.eval import plots
-    from lfd_nodes.jobs.learn_pouring import drink_sequences, pouring_columns
+    from lfd_nodes.jobs.learn_pouring import pouring_columns
 
     fig = {}
     sel = hx["selection"]
@@ -459,7 +459,6 @@ def write_report(s, path) -> Path:
     a("")
     a("![volumes](volumes.png)\n")
     a("## Input selection (§3.4.2, Figs. 3.6–3.7)\n")
-    steps = lr["mifs_steps"]
     a(f"MIFS-U (k = 3) of the six compensated wrench components against q(t+1) picked **{', '.join(lr['selected'])}** "
       "(the thesis: {Tx, Fz, Ty}).\n")
     mi = np.asarray(lr["mi_table"]["mi"])

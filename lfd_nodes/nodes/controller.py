@@ -225,7 +225,8 @@ class ControllerNode(Node):
             self._last_log[rejection.kind] = now
             action = "commanding zero velocity for its tick" if rejection.answer else "not answered"
             self.get_logger().warning(
-                f"rejected {topics.FT_COMPENSATED} sample stamped {stamp_ns} ns: {rejection.reason}; "
+                f"rejected {topics.FT_COMPENSATED} sample stamped {'?' if stamp_ns is None else stamp_ns} ns: "
+                f"{rejection.reason}; "
                 f"{action} ({self.rejected} rejected so far)")
 
     def _undecodable(self, error):

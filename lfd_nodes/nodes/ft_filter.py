@@ -107,7 +107,7 @@ class FTFilterNode(Node):
         now = time.monotonic()
         if now - self._last_log > 1.0:
             self._last_log = now
-            self.get_logger().warning(f"rejected sample stamped {stamp_ns} ns: {e} "
+            self.get_logger().warning(f"rejected sample stamped {'?' if stamp_ns is None else stamp_ns} ns: {e} "
                                       f"({self._rejected} rejected so far); holding the last output")
 
     def on_pair(self, stamp_ns: int, msgs):

@@ -64,9 +64,7 @@ ball has passed through the hole (then :meth:`BallInBoxRig.done`), and
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import mujoco
 import numpy as np

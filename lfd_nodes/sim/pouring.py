@@ -272,7 +272,7 @@ class PouringRig(ArmRig):
     def _update_fluid(self, advance: bool) -> None:
         """The fluid at the current kinematics: outflow over one tick (when
         ``advance``), then the liquid's inertial written into ``content``."""
-        m, d, shape = self.model, self.data, self.shape
+        d, shape = self.data, self.shape
         R = d.xmat[self._bottle].reshape(3, 3)
         ux, uy, uz = R[2, 0], R[2, 1], R[2, 2]      # world up in bottle axes
         sin_t = math.hypot(ux, uy)
