@@ -40,8 +40,8 @@ from lfd_nodes import topics
 from lfd_nodes.bag.cdr_fast import JointStateView, joint_state_template, wrench_template, wrench_view
 from lfd_nodes.bag.errors import CdrDecodeError
 from lfd_nodes.nodes import qos
-from lfd_nodes.nodes.runtime import (ExactStampSync, NodeLoop, matched_waits, ns_to_stamp, run_node,
-                                    spin_reporting_stalls, stamp_to_ns, wait_for_matched_subscribers)
+from lfd_nodes.nodes.runtime import (WAIT_FOR_TOPICS_HELP, ExactStampSync, NodeLoop, hold_until_matched,
+                                    matched_waits, ns_to_stamp, run_node, spin_reporting_stalls, stamp_to_ns)
 from lfd_nodes.sim.description import rig_description
 from lfd_nodes.teachers.joint_space import PROFILES, JointSpaceOperator
 
@@ -62,9 +62,7 @@ class HapticNode(Node):
         self.declare_parameter("profile", "", d(description="operator profile (joint_space: steady|quick|hesitant; ball_in_box: see teachers/ball_in_box.py); an episode notice's extra.operator_profile overrides it"))
         self.declare_parameter("drinks", 4, d(description="pouring: drinks per episode (a complete execution: 4)"))
         self.declare_parameter("pose_every", 10, d(description="publish haptic/device_pose every N ticks"))
-        self.declare_parameter("wait_for_topics", "{}", d(description=(
-            "JSON {topic: n} over our outputs: before answering any tick, wait until each has n matched "
-            "subscriptions (the sim and the recorder), so none of its first messages is lost")))
+        self.declare_parameter("wait_for_topics", "{}", d(description=WAIT_FOR_TOPICS_HELP))
         g = lambda n: self.get_parameter(n).value  # noqa: E731
         self.mode = g("mode")
         if self.mode not in ("joint_space", *TASK_TOPIC):
@@ -253,8 +251,7 @@ class HapticNode(Node):
         self.pub_pose.publish(p)
 
     def run(self):
-        for pub, n in self._waits:   # runtime.wait_for_matched_subscribers says why
-            wait_for_matched_subscribers(pub, n, self.get_logger())
+        hold_until_matched(self._waits, self.get_logger())   # runtime.wait_for_matched_subscribers says why
         if self.mode in TASK_TOPIC:
             spin_reporting_stalls(self.loop, self.sync,
                                   [topics.FT_COMPENSATED, topics.JOINT_STATES, self.task_topic],

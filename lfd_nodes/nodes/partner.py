@@ -35,8 +35,8 @@ from sensor_msgs.msg import JointState
 
 from lfd_nodes import topics
 from lfd_nodes.nodes import qos
-from lfd_nodes.nodes.runtime import (ExactStampSync, NodeLoop, matched_waits, run_node, spin_reporting_stalls,
-                                    stamp_to_ns, wait_for_matched_subscribers)
+from lfd_nodes.nodes.runtime import (WAIT_FOR_TOPICS_HELP, ExactStampSync, NodeLoop, hold_until_matched,
+                                    matched_waits, run_node, spin_reporting_stalls, stamp_to_ns)
 from lfd_nodes.teachers.table_assembly import PROFILES, SCENARIOS, SceneTracker, TablePeople
 
 ROLES = ("demonstration", "reproduction")
@@ -54,9 +54,7 @@ class PartnerNode(Node):
         self.declare_parameter("scenario", "assemble", d(description=f"one of {list(SCENARIOS)}; an episode notice's extra.scenario overrides it"))
         self.declare_parameter("task_every", 10, d(description="the sim's task_every (ticks between task/... samples)"))
         self.declare_parameter("thread_turns", 3.0, d(description="the rig's thread_turns (turns to screw a leg home)"))
-        self.declare_parameter("wait_for_topics", "{}", d(description=(
-            "JSON {topic: n} over our outputs: before answering any tick, wait until each has n matched "
-            "subscriptions (the sim and the recorder), so none of its first messages is lost")))
+        self.declare_parameter("wait_for_topics", "{}", d(description=WAIT_FOR_TOPICS_HELP))
         g = lambda n: self.get_parameter(n).value  # noqa: E731
         self.role = g("role")
         if self.role not in ROLES:
@@ -148,8 +146,7 @@ class PartnerNode(Node):
             self.pub_teacher.publish(m)
 
     def run(self):
-        for pub, n in self._waits:   # runtime.wait_for_matched_subscribers says why
-            wait_for_matched_subscribers(pub, n, self.get_logger())
+        hold_until_matched(self._waits, self.get_logger())   # runtime.wait_for_matched_subscribers says why
         spin_reporting_stalls(self.loop, self.sync, [topics.JOINT_STATES, TASK_LEG, TASK_ASSEMBLY])
         self.loop.spin(None)
 

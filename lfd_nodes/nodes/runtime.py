@@ -534,6 +534,10 @@ def wait_for_matched_subscribers(publisher, want: int, logger, timeout_s: float 
     return True
 
 
+WAIT_FOR_TOPICS_HELP = ("JSON {topic: n} over our outputs: before answering any tick, wait until each has n "
+                        "matched subscriptions (the sim and the recorder), so none of its first messages is lost")
+
+
 def matched_waits(value: str, publishers: dict) -> list:
     """``[(publisher, n)]`` from a node's ``wait_for_topics`` parameter, a JSON object
     ``{topic: n}`` over the node's own ``publishers`` (``{topic: publisher}``), for
@@ -555,6 +559,12 @@ def matched_waits(value: str, publishers: dict) -> list:
             raise ValueError(f"wait_for_topics[{topic!r}] must be an integer >= 0, got {n!r}")
         waits.append((publishers[topic], n))
     return waits
+
+
+def hold_until_matched(waits, logger) -> None:
+    """:func:`wait_for_matched_subscribers` for each ``(publisher, n)`` of :func:`matched_waits`."""
+    for publisher, n in waits:
+        wait_for_matched_subscribers(publisher, n, logger)
 
 
 FASTDDS_PROFILE = os.path.join(os.path.dirname(__file__), "fastdds_profile.xml")
