@@ -293,10 +293,10 @@ def test_running_ft_filter_rejects_nan_and_wrong_frame_and_stays_finite(tmp_path
     n = 150
     try:
         with Graph("arm", log_dir=tmp_path / "logs") as g:
-            g.start(NodeSpec("ft_filter", params={"calibration_file": cal}))
+            # the filter answers once our listener has matched its output (no sleep needed)
+            g.start(NodeSpec("ft_filter", params={"calibration_file": cal, "wait_for_subscribers": 1}))
             assert listener.spin_until(lambda: pub_w.get_subscription_count() > 0 and pub_j.get_subscription_count() > 0
                                        and listener.publishers("/ft_sensor/compensated") > 0, 20)
-            listener.spin_until(lambda: False, 0.5)  # let the output match too
             for k in range(n):
                 t = 10**9 + k * 10**6
                 w = WrenchStamped()

@@ -196,8 +196,10 @@ def test_replayed_raw_wrench_reproduces_the_compensated_wrench(tmp_path):
     with Graph("arm", log_dir=tmp_path / "logs") as g:
         g.start(NodeSpec("recorder", params={"output_dir": str(rec), "topics": [
             "joint_states", "ft_sensor/raw", "ft_sensor/compensated", "robot/joint_command", "episode"]}))
-        g.start(NodeSpec("ft_filter", params={"calibration_file": cal}))
-        g.start(NodeSpec("haptic"))
+        # the filter answers once the recorder has matched it (runtime.wait_for_matched_subscribers):
+        # without it, in one CI run, the recorder got the compensated wrench from 738 ms on only
+        g.start(NodeSpec("ft_filter", params={"calibration_file": cal, "wait_for_subscribers": 1}))
+        g.start(NodeSpec("haptic", params={"wait_for_topics": '{"robot/joint_command": 2}'}))
         g.start(NodeSpec("sim", params={"pacing": "lockstep", "episodes": 1, "episode_duration_s": 1.0, "seed": 4,
                                         "wait_for_subscribers": 3, "wait_for_episode_subscribers": 3,
                                         "wait_for_topics": {"ft_sensor/raw": 2, "ft_sensor/compensated": 1},
@@ -216,7 +218,7 @@ def test_replayed_raw_wrench_reproduces_the_compensated_wrench(tmp_path):
     listener = RawListener({"/ft_sensor/compensated": "geometry_msgs/msg/WrenchStamped"})
     try:
         with Graph("arm", log_dir=tmp_path / "logs2") as g:
-            g.start(NodeSpec("ft_filter", params={"calibration_file": cal}))
+            g.start(NodeSpec("ft_filter", params={"calibration_file": cal, "wait_for_subscribers": 1}))  # the listener
             assert listener.spin_until(lambda: listener.publishers("/ft_sensor/compensated") > 0, 20)
             _replay(g, bag_path, topics="episode,joint_states,ft_sensor/raw", wait_for_subscribers=1, rate=0.25)
             listener.spin_until(lambda: len(listener.got["/ft_sensor/compensated"]) >= 1000, 30,
