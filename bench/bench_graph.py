@@ -66,21 +66,6 @@ def thread_stats(pid: int) -> dict:
     return out
 
 
-def ctx_switches(pid: int) -> int:
-    """Voluntary + involuntary context switches of every thread of a process."""
-    return sum(v + iv for _, v, iv in thread_stats(pid).values())
-
-
-def thread_cpu(pid: int) -> dict:
-    """CPU seconds per thread name of one process (Fast DDS threads vs Python's main thread)."""
-    return {name: s[0] for name, s in thread_stats(pid).items()}
-
-
-def thread_switches(pid: int) -> dict:
-    """``{thread name: (voluntary, involuntary)}`` context switches of one process so far."""
-    return {name: (s[1], s[2]) for name, s in thread_stats(pid).items()}
-
-
 def round_trip(n: int = 3000) -> np.ndarray:
     """RTT samples (ms) between this process and bench/_echo.py."""
     import rclpy
@@ -151,14 +136,12 @@ def run_graph(pacing: str, seconds: float, out: Path, delay: int = 2, recorder: 
                 mon.spin(0.05)
                 if cpu0 is None and 0 in mon.starts:
                     cpu0 = {n: cpu_seconds(p.pid) for n, p in g.procs.items()}
-                    thr0 = {n: thread_cpu(p.pid) for n, p in g.procs.items()}
-                    csw0 = {n: ctx_switches(p.pid) for n, p in g.procs.items()}
+                    st0 = {n: thread_stats(p.pid) for n, p in g.procs.items()}
                 g.check_running()
                 if time.monotonic() > deadline:
                     raise RuntimeError(f"{pacing} episode did not finish")
             cpu1 = {n: cpu_seconds(p.pid) for n, p in g.procs.items()}
-            thr1 = {n: thread_cpu(p.pid) for n, p in g.procs.items()}
-            csw1 = {n: ctx_switches(p.pid) for n, p in g.procs.items()}
+            st1 = {n: thread_stats(p.pid) for n, p in g.procs.items()}
             end = mon.ends[0]
             mon.spin(1.0)
         finally:
@@ -170,10 +153,12 @@ def run_graph(pacing: str, seconds: float, out: Path, delay: int = 2, recorder: 
         meta = bag.metadata.get("lfd_demo", {})
     wall = end.extra["wall_s"]
     cpu = {n: (cpu1[n] - cpu0[n]) / wall for n in cpu1} if cpu0 else {}
-    threads = {n: {t: (c - thr0[n].get(t, 0.0)) / wall for t, c in thr1[n].items()
-                   if c - thr0[n].get(t, 0.0) > 0.005 * wall} for n in thr1} if cpu0 else {}
+    # one /proc read per snapshot: st[n][thread] = [cpu s, voluntary, involuntary switches]
+    threads = {n: {t: (s[0] - st0[n].get(t, [0.0])[0]) / wall for t, s in st1[n].items()
+                   if s[0] - st0[n].get(t, [0.0])[0] > 0.005 * wall} for n in st1} if cpu0 else {}
+    switches = lambda st: sum(v + iv for _, v, iv in st.values())  # noqa: E731
     ticks = max(1, end.extra["ticks"])
-    per_tick = {n: ((cpu1[n] - cpu0[n]) * 1e6 / ticks, (csw1[n] - csw0[n]) / ticks)
+    per_tick = {n: ((cpu1[n] - cpu0[n]) * 1e6 / ticks, (switches(st1[n]) - switches(st0[n])) / ticks)
                 for n in cpu1} if cpu0 else {}
     return {"end": end, "counts": counts, "meta": meta, "cpu": cpu, "wall": wall,
             "threads": threads, "per_tick": per_tick}

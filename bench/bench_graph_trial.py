@@ -29,7 +29,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_graph import cpu_seconds, thread_cpu, thread_switches  # noqa: E402
+from bench_graph import cpu_seconds, thread_stats  # noqa: E402
 from common import cpu_ticks, machine, row, steal_share  # noqa: E402
 
 from lfd_nodes.jobs.parallel import run_processes  # noqa: E402
@@ -61,7 +61,9 @@ def _sample_cpu(stop, samples, domains):
                 if env_domain not in domains:
                     continue  # another graph on this machine
                 key = f"{node}@{env_domain}"
-                snap = (time.monotonic(), cpu_seconds(pid), thread_cpu(pid), thread_switches(pid))
+                st = thread_stats(pid)   # one /proc read for both
+                snap = (time.monotonic(), cpu_seconds(pid), {t: s[0] for t, s in st.items()},
+                        {t: (s[1], s[2]) for t, s in st.items()})
             except (OSError, StopIteration, IndexError):
                 continue
             first.setdefault((key, pid), snap)

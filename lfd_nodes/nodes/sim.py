@@ -299,15 +299,14 @@ class SimNode(Node):
     def on_command(self, inp: CommandInput, cdr: bytes):
         stamp = None
         try:
-            try:
-                decoded = inp.read(cdr)
-            except CdrDecodeError as e:
-                raise CommandError(f"undecodable payload: {e}") from None
+            decoded = inp.read(cdr)
             stamp = decoded[0]
             if stamp < self._episode_start_ns:
                 return  # answers a tick of an earlier episode
             value = inp.parse(decoded)
-        except CommandError as e:
+        except (CdrDecodeError, CommandError) as e:
+            if isinstance(e, CdrDecodeError):
+                e = f"undecodable payload: {e}"
             inp.rejected += 1
             now = time.monotonic()
             if now - inp.last_log > 1.0:
