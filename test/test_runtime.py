@@ -21,6 +21,26 @@ def test_exact_stamp_sync_answers_only_complete_ticks_in_order():
     assert sync.stale == 1
 
 
+def test_exact_stamp_sync_reset_at_an_episode_start_drops_the_previous_episodes_late_samples():
+    # The sim starts the next episode without a wall pause: the start notice is dispatched
+    # first, and a sample of the previous episode still queued behind it must not be answered
+    # (nor make the new episode's first tick look lost).
+    out = []
+    sync = ExactStampSync(2, lambda t, m: out.append(t))
+    sync.add(0, 100, "a")
+    sync.reset(start_ns=200)
+    sync.add(1, 100, "late b")    # the previous episode's: dropped, never paired with "a"
+    sync.add(0, 199, "late a")
+    assert out == [] and sync.stale == 2
+    sync.add(0, 200, "a")
+    sync.add(1, 200, "b")
+    assert out == [200] and sync.incomplete == 0
+    sync.reset()                  # no start stamp: anything goes again
+    sync.add(0, 5, "a")
+    sync.add(1, 5, "b")
+    assert out == [200, 5]
+
+
 def test_exact_stamp_sync_optional_slot_and_lost_input():
     out = []
     every_10 = lambda slot, t: slot != 2 or t % 10 == 0  # noqa: E731

@@ -204,6 +204,8 @@ class ControllerNode(Node):
         self.answered = 0
         self.rejected = 0
         self.watchdog_commands = 0
+        self.late = 0               # samples of a previous episode taken after the next one began
+        self._episode_start_ns = 0
         self._last_log: dict[str, float] = {}
         self._last_watchdog_ns = None
 
@@ -213,10 +215,14 @@ class ControllerNode(Node):
         else:
             self.policy.reset()
         self.validator.reset()
+        # A sample of the previous episode taken after this notice (the notice is dispatched
+        # first in a wait, and the sim starts the next episode without a wall pause) is dropped,
+        # never answered from the new episode's state.
+        self._episode_start_ns = notice.stamp_ns
         if self.cfg.mode == "gmra_position":
-            self.sync.reset()
+            self.sync.reset(notice.stamp_ns)
         if self.cfg.mode == "impedance":
-            self.impedance.reset()
+            self.impedance.reset(notice.stamp_ns)
 
     def _log_rejection(self, stamp_ns, rejection):
         self.rejected += 1
@@ -243,6 +249,9 @@ class ControllerNode(Node):
             stamp_ns, frame_id, wrench = wrench_view(cdr)
         except CdrDecodeError as e:
             self._undecodable(e)
+            return
+        if stamp_ns < self._episode_start_ns:
+            self.late += 1
             return
         rejection = self.validator.check(stamp_ns, frame_id, wrench)
         if rejection is None:
@@ -313,9 +322,14 @@ class ControllerNode(Node):
         pub = self.impedance.pub if self.cfg.mode == "impedance" else self.pub
         wait_for_matched_subscribers(pub, self.cfg.wait_for_subscribers, self.get_logger(), timeout_s)
 
+    def _late_total(self) -> int:
+        sync = self.impedance.sync if self.cfg.mode == "impedance" else getattr(self, "sync", None)
+        return self.late + (sync.stale if sync is not None else 0)
+
     def close(self):
         self.get_logger().info(
-            f"answered {self.answered} input samples ({self.rejected} rejected), "
+            f"answered {self.answered} input samples ({self.rejected} rejected, {self._late_total()} of a "
+            "previous episode dropped), "
             f"{self.watchdog_commands} watchdog zero commands, {self.policy.n_nonfinite} non-finite "
             "model outputs replaced by zero")
 

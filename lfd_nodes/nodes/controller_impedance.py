@@ -64,14 +64,20 @@ class ImpedanceIO:
         self.compliant_by_safety = 0
         self.reset()
 
-    def reset(self):
-        self.sync.reset()
+    def reset(self, start_ns: int | None = None):
+        """A new episode (``start_ns``: its start stamp; samples of the previous one that come
+        late are dropped, the leg's pose too)."""
+        self.sync.reset(start_ns)
         self.policy.reset()
         self._legs = []            # (stamp_ns, pose7), newest last, a few frames deep
+        self._floor_ns = -1 if start_ns is None else int(start_ns)
 
     def on_mocap(self, msg: PoseStamped):
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        if stamp_ns < self._floor_ns:
+            return   # the previous episode's leg
         p, o = msg.pose.position, msg.pose.orientation
-        self._legs.append((stamp_to_ns(msg.header.stamp), (p.x, p.y, p.z, o.x, o.y, o.z, o.w)))
+        self._legs.append((stamp_ns, (p.x, p.y, p.z, o.x, o.y, o.z, o.w)))
         del self._legs[:-8]
 
     def _leg_at(self, stamp_ns):

@@ -82,7 +82,7 @@ class FTFilterNode(Node):
 
     def on_episode_start(self, notice):
         self.core.reset()
-        self.sync.reset()
+        self.sync.reset(notice.stamp_ns)   # a late sample of the previous episode is dropped
         self._last = np.zeros(6)
 
     def _joint_vectors(self, js):

@@ -162,7 +162,7 @@ class HapticNode(Node):
         self._ticks = 0
         self._episode_start_ns = notice.stamp_ns
         if self.mode in TASK_TOPIC:
-            self.sync.reset()
+            self.sync.reset(notice.stamp_ns)   # a late sample of the previous episode is dropped
 
     def _undecodable(self, topic: str):
         return lambda e: self._reject(f"{topic}: {e}")
@@ -178,13 +178,15 @@ class HapticNode(Node):
         except CdrDecodeError as e:
             self._reject(f"joint_states: {e}")
             return
+        stamp_ns = js[0]
+        if stamp_ns < self._episode_start_ns:
+            return   # a late sample of the previous episode: the new operator must not step on it
         q = self._joint_positions(js)
         if q is None:
             self.get_logger().warning("joint_states without finite positions for every joint; "
                                       "not answering this tick")
             return
         v = self.operator.step(q)
-        stamp_ns = js[0]
         self.pub_cmd.publish(self._cmd.fill(stamp_ns, velocity=v.tolist()))
         if self._ticks % self.pose_every == 0:
             self._publish_device_pose(stamp_ns)

@@ -107,7 +107,7 @@ class PartnerNode(Node):
         ic = notice.initial_condition if isinstance(notice.initial_condition, dict) else {}
         self.tracker.reset(int(ic.get("leg", 0)))
         self._start_ns = notice.stamp_ns
-        self.sync.reset()
+        self.sync.reset(notice.stamp_ns)   # a late sample of the previous episode is dropped
 
     def _warn_once(self, key, text):
         if key not in self._warned:

@@ -439,10 +439,14 @@ class ExactStampSync:
                 continue
             self.handler(oldest, entry)
 
-    def reset(self) -> None:
+    def reset(self, start_ns: int | None = None) -> None:
+        """Forget every pending tick. With ``start_ns`` (an episode's start stamp) a sample
+        stamped before it is dropped as :attr:`stale` from now on: a late sample of the
+        previous episode taken after the start notice (the notice is dispatched first
+        in a wait) must not enter the new episode's state."""
         self._pending.clear()
         self._newest = [-1] * self.n_inputs
-        self._last_done = -1
+        self._last_done = -1 if start_ns is None else int(start_ns) - 1
 
     def answer_oldest_without(self, slots) -> bool:
         """Answer the oldest pending tick with None in ``slots`` if only those

@@ -225,7 +225,11 @@ class SimNode(Node):
         p("start_settle_s", 0.5, d(description="wall time to wait once the graph is complete"))
         p("wait_for_episode_subscribers", 0, d(description="wait until episode has this many subscribers"))
         p("start_timeout_s", 30.0, d(description="give up waiting for the graph after this wall time"))
-        p("episode_gap_s", 0.3, d(description="wall pause between episodes"))
+        # 0: nothing needs a pause at a boundary. The sim waits until every subscriber has
+        # acknowledged each notice (_announce), nodes dispatch notices before data, and a
+        # node drops a late sample of the previous episode by its stamp (ExactStampSync.reset).
+        # The 0.3 s this was before cost ~18 s of wall time per 56-trial graph.
+        p("episode_gap_s", 0.0, d(description="wall pause between episodes (none needed)"))
         p("on_finish", "exit", d(description="exit | idle after the last episode"))
         p("task_every", 10, d(description="publish task/... ground truth every N ticks"))
         p("lockstep_inputs", "auto", d(description="lockstep: JSON list of the inputs to wait for "
@@ -509,14 +513,27 @@ class SimNode(Node):
             if not self.loop.ok():
                 return
             self.run_episode(self.cfg.first_index + i, endless=self.cfg.episodes == 0)
-            if self.cfg.episode_gap_s:
+            if self.cfg.episode_gap_s and i < n - 1:
                 end = time.monotonic() + self.cfg.episode_gap_s
                 while time.monotonic() < end:
                     self.loop.spin_once(0.02)
+        self._wait_for_acks()
         self.finished = True
         self.get_logger().info(f"finished {n} episode(s)")
         if self.cfg.on_finish == "idle":
             self.loop.spin()
+
+    def _wait_for_acks(self, timeout_s: float = 5.0):
+        """Before the sim exits: every reliable stream delivered to every matched reader (the
+        last ticks' samples too; the recorder then finishes the last bag from them)."""
+        pubs = [self.pub_clock, self.pub_joints, self.pub_raw, self.pub_events,
+                *(v[0] for v in self.pub_task.values())]
+        deadline = time.monotonic() + timeout_s
+        for pub in pubs:
+            left = max(0.0, deadline - time.monotonic())
+            if not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                self.get_logger().warning(f"{pub.topic_name}: not every subscriber acknowledged the "
+                                          f"last samples within {timeout_s:g} s")
 
     def run_episode(self, index: int, endless: bool = False):
         c = self.cfg
