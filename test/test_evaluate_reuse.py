@@ -23,7 +23,7 @@ def test_trial_graphs_start_longest_expected_first():
 
     order = launch_order(METHODS)
     assert sorted(order) == sorted(METHODS)                  # nothing dropped, nothing run twice
-    assert order[0] == "random" and order[-1] == "hmm_bic"   # the one that runs to the cap goes first
+    assert order[0] == "random" and order[-1] == "hmm_2"     # the one that runs to the cap goes first
     assert launch_order(("hmm_bic", "teacher")) == ["teacher", "hmm_bic"]
     assert launch_order(("new_method", "hmm_bic")) == ["hmm_bic", "new_method"]   # unknown: last
 

@@ -86,11 +86,15 @@ DEFAULT_OVERSHOOT = 6
 DEFAULT_PARALLEL = 2
 # Launch order of the trial graphs, longest expected first (the classic longest-processing-time rule),
 # so the two lanes stay busy to the end instead of one long method running alone last with a core idle.
-# Expected sim seconds per trial, measured on f0 on 2026-12-20 (56 trials each, cap 20 s): random
-# runs to the cap on most starts; the others as measured (rules 8.0, LWR 4.9, teacher 4.1, GMM 4.1,
-# HMM 8/2/BIC 3.4/2.9/2.7). Only the order depends on it: every method runs the same starts and seeds.
-EXPECTED_SIM_S_PER_TRIAL = {"random": 18.0, "rules": 8.0, "lwr": 4.9, "teacher": 4.1, "gmm": 4.1,
-                            "hmm_8": 3.4, "hmm_2": 2.9, "hmm_bic": 2.7}
+# Expected sim seconds per trial, measured on f0 in the run of 2026-12-21 00:04 (56 trials each, cap
+# 20 s, BIC's pick 19 states): random 18.0 (to the cap on most starts), rules 8.0, LWR 6.4, teacher
+# 4.1, GMM 4.0, HMM BIC/8/2 3.9/3.4/2.9. Sim seconds, not wall: a method's wall/sim ratio swung
+# between runs with the host (1.3-3.4 in two runs), not with the method. With these the two lanes
+# end within 3 sim s of each other (random, GMM, HMM 8 | rules, LWR, teacher, BIC, HMM 2); the
+# table before (LWR 4.9, BIC 2.7, from a 10-state pick) ordered BIC last, ~30 sim s (~1 min of wall)
+# after the other lane. Only the order depends on it: every method runs the same starts and seeds.
+EXPECTED_SIM_S_PER_TRIAL = {"random": 18.0, "rules": 8.0, "lwr": 6.4, "teacher": 4.1, "gmm": 4.0,
+                            "hmm_bic": 3.9, "hmm_8": 3.4, "hmm_2": 2.9}
 
 
 def launch_order(methods) -> list:
