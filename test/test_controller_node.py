@@ -19,7 +19,7 @@ from lfd_nodes.launch import Graph, NodeSpec
 from lfd_nodes.nodes import qos
 from lfd_nodes.nodes.runtime import NodeLoop, ns_to_stamp, stamp_to_ns, use_lfd_fastdds_profile
 from lfd_nodes.sim.kinematics import ARM_JOINTS
-from test_gmra_policy import example_spec, example_wrenches, save_example
+from test_gmra_policy import example_wrenches, save_example
 
 LIMITS = [2.0, 2.0, 2.0, 2.0, 0.8, 0.6]  # rad/s; low enough that some outputs are clipped
 WATCHDOG_S = 0.05

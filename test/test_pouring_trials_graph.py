@@ -44,7 +44,6 @@ def test_one_position_controlled_trial_tilts_the_bottle_after_the_hold(tmp_path)
     assert s["demos"] == 1 and s["losses"] == 0 and not s["problems"]
     bag = out / "trial_000.mcap"
     cs, names, pos, vel, _ = read_joint_states(bag, "/robot/joint_command")
-    j6 = list(names).index("joint_6")
     t = (cs - cs[0]) * 1e-9
     held = t < 0.19
     assert np.all(np.isnan(pos[held])) and np.all(vel[held] == 0.0)        # the start hold: zero velocity

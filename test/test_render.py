@@ -8,7 +8,6 @@ import json
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 from geometry_msgs.msg import PointStamped, PoseStamped
 from rclpy.serialization import serialize_message

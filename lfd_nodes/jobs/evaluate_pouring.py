@@ -171,7 +171,7 @@ def run_evaluation(dataset, results, *, parallel=2, command="", progress=print) 
     from lfd_nodes.bag.metadata import git_sha
     from lfd_nodes.jobs.learn_pouring import drink_sequences, learn_pouring, pouring_columns
     from lfd_nodes.jobs.record import ensure_domain_id
-    from lfd_nodes.learning.model_io import load_model, read_header, save_model
+    from lfd_nodes.learning.model_io import load_model, save_model
 
     sha = git_sha()   # read at the start: a commit made during an hour-long run is not the code that ran it
     t0 = time.monotonic()
@@ -181,10 +181,8 @@ def run_evaluation(dataset, results, *, parallel=2, command="", progress=print) 
     models_dir = results / "models"
     if (models_dir / "hmm.npz").exists() and (models_dir / "phmm.npz").exists():
         progress(f"models reused from {models_dir}")
-        hmm_h = read_header(models_dir / "hmm.npz")
-        report = {"selected": hmm_h["extra"]["features"]["selected"], "hmm_states": hmm_h["extra"]["n_states"]}
     else:
-        report = learn_pouring(dataset, models_dir, progress=progress)
+        learn_pouring(dataset, models_dir, progress=progress)
     t_learn = time.monotonic() - t0
     hmm_path, phmm_path = models_dir / "hmm.npz", models_dir / "phmm.npz"
     hmm, phmm = load_model(hmm_path), load_model(phmm_path)
