@@ -41,6 +41,9 @@ class EpisodeNotice:
     outcome : on "end": "success", "timeout", or "aborted".
     deterministic : on "end": False when a lockstep wait timed out.
     published : on "end": messages the sim published per topic this episode.
+    received : on "end": commands the sim took per input topic, stamped within this
+        episode (in lockstep, every command it waited for): what a recorder of those
+        topics must hold at least. Absent from notices before 2026-12-21 (default {}).
     extra : anything else the run attaches (operator profile, task parameter).
     """
 
@@ -56,6 +59,7 @@ class EpisodeNotice:
     outcome: str = ""
     deterministic: bool = True
     published: dict = field(default_factory=dict)
+    received: dict = field(default_factory=dict)
     extra: dict = field(default_factory=dict)
 
     def to_json(self) -> str:

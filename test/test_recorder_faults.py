@@ -150,3 +150,35 @@ def test_full_disk_stops_one_bag_and_keeps_the_recorder_up(tmp_path, small_disk)
     assert meta1.index == 1 and meta1.outcome == "recording"
     n_written = sum(info.count for t, info in rbag.topics.items())
     print(f"disk full: demo_001 kept {n_written} messages after recover; recorder log: {unwritten[0]}")
+
+
+def test_commands_sent_before_the_recorder_joined_are_counted_lost(tmp_path):
+    """A recorder that joins mid-episode: the commands it never saw are in the bag's losses.
+    Its sequence-gap count starts at the first sample it gets, so only the sim's count of the
+    commands it took (the end notice's ``received``) can show them."""
+    os.environ["ROS_DOMAIN_ID"] = str(fresh_domain_id())
+    listener = RawListener({"/joint_states": "sensor_msgs/msg/JointState",
+                            "/recorder/progress": "std_msgs/msg/String"}, stream_topics=["/recorder/progress"])
+    got, progress = listener.got["/joint_states"], listener.got["/recorder/progress"]
+    try:
+        with Graph("arm", log_dir=tmp_path / "logs") as g:
+            g.start(NodeSpec("haptic"))
+            g.start(NodeSpec("sim", params={
+                "pacing": "realtime", "episodes": 1, "episode_duration_s": 8.0, "wait_for_subscribers": 2,
+                "wait_for_episode_subscribers": 1, "wait_for_commands": True, "on_finish": "exit"}))
+            assert listener.spin_until(lambda: len(got) >= 500, 30), len(got)
+            g.start(NodeSpec("recorder", params={"output_dir": str(tmp_path / "rec"), "topics": RECORDED}))
+            # recording (it has opened the bag from the latched start notice) well before the end
+            assert listener.spin_until(lambda: progress, 20, alive=lambda: g.alive("sim"))
+            joined_at = len(got)
+            assert joined_at < 6000, f"the recorder joined only after {joined_at} ticks of 8000"
+            assert g.wait("sim", timeout=30) == 0
+            codes = g.stop("recorder")
+    finally:
+        listener.close()
+    assert codes["recorder"] == 0
+    meta = read_demo_metadata(open_bag(tmp_path / "rec" / "demo_000.mcap"))
+    unrecorded = meta.losses["unrecorded"]
+    assert meta.message_counts.get("/robot/joint_command", 0) > 1000, meta.message_counts   # the rest: recorded
+    assert unrecorded.get("robot/joint_command", 0) >= 400, unrecorded
+    assert unrecorded.get("joint_states", 0) >= 400, unrecorded

@@ -18,8 +18,9 @@ Two modes (parameter ``mode``):
 Log time is the message's header stamp (sim time), so per-topic stamps are
 strictly increasing and two lockstep runs give the same bag. Losses are
 counted two ways and stored, never silent: gaps in each publisher's
-``publication_sequence_number``, and the sim's own published counts (from
-the ``end`` notice) against what was written. SIGINT/SIGTERM finishes every
+``publication_sequence_number``, and the sim's own counts (from the ``end``
+notice: what it published, and of the commands what it took) against what
+was written. SIGINT/SIGTERM finishes every
 open bag (outcome ``interrupted`` if no ``end`` notice came).
 
 The ``lfd_demo`` metadata is written when a bag opens (outcome
@@ -218,12 +219,18 @@ class RecorderNode(Node):
         return ch
 
     def _losses(self, bag: _Bag) -> dict:
+        """Per recorded topic, how many fewer messages the bag holds than the sim says there
+        were: what it published (``published``) and, of the commands, what it took
+        (``received``) — a command the sim had but the bag lacks was lost by the recorder
+        (e.g. sent before the recorder matched its publisher, which a sequence gap, counted
+        from the first sample the recorder got, cannot show)."""
         losses = {}
         if bag.end is not None:
-            for topic, n in bag.end.published.items():
-                got = bag.counts.get(self.resolve_topic_name(topic), 0)
-                if topic in self.topics and got < n:
-                    losses[topic] = n - got
+            for counts in (bag.end.published, bag.end.received):
+                for topic, n in counts.items():
+                    got = bag.counts.get(self.resolve_topic_name(topic), 0)
+                    if topic in self.topics and got < n:
+                        losses[topic] = max(losses.get(topic, 0), n - got)
         return losses
 
     def _demo_metadata(self, bag: _Bag, outcome: str) -> DemoMetadata:

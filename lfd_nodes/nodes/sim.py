@@ -87,6 +87,7 @@ class CommandInput:
     waited: bool = False                          # lockstep: the sim waits for it
     delivered: bool = False                       # lockstep: a command came since the run started
     rejected: int = 0
+    received: int = 0                             # decoded this episode (the end notice's `received`)
     last_log: float = 0.0
 
 
@@ -307,6 +308,7 @@ class SimNode(Node):
             stamp = decoded[0]
             if stamp < self._episode_start_ns:
                 return  # answers a tick of an earlier episode
+            inp.received += 1
             value = inp.parse(decoded)
         except (CdrDecodeError, CommandError) as e:
             if isinstance(e, CdrDecodeError):
@@ -546,6 +548,7 @@ class SimNode(Node):
             inp.pending.clear()
             inp.latest_stamp = None
             inp.held = None
+            inp.received = 0
         self.published = {}
         common = dict(index=index, rig=c.rig, seed=seed, initial_condition=used_ic, split=split,
                       pacing=c.pacing, command_delay_ticks=c.command_delay_ticks)
@@ -602,6 +605,7 @@ class SimNode(Node):
             self._announce(EpisodeNotice(
                 event="end", stamp_ns=end_ns, outcome=outcome, deterministic=deterministic,
                 published=dict(self.published),
+                received={inp.topic: inp.received for inp in self.inputs.values() if inp.received},
                 extra={"ticks": j, "wall_s": round(wall, 4), "real_time_factor": round(rtf, 4),
                        "rejected_commands": sum(i.rejected for i in self.inputs.values()),
                        **self._latency_stats()}, **common))
