@@ -40,10 +40,14 @@ with one — when the host is quiet. It was not, in every timed run:
 * 2026-12-20 21:00 (the same, steal 0.6 %): 62.5 min — learning 0.9, trials 61.4 (RTF 0.30-0.83;
   the host ~3× slower from its tenth minute on with steal still below 1 %);
 * 2026-12-21 00:04 (the same, after fewer wakes a tick, docs/ball_in_box_learning.md §11; steal
-  3.6 %): 61.1 min — learning 1.1, trials 59.7 (RTF 0.36-0.54), every outcome unchanged.
+  3.6 %): 61.1 min — learning 1.1, trials 59.7 (RTF 0.36-0.54), every outcome unchanged;
+* 2026-12-21 02:17 (the same, no wall pause between episodes and the launch order below, docs §12;
+  steal 2.1 %): 46.9 min — learning 1.0, trials 45.6 (RTF 0.46-0.59, the host faster than in the
+  runs above), every outcome unchanged; by arithmetic the 00:04 run would have taken ~57.5 min.
 
-So ≤ 60 min would hold on a quiet 2-core host (arithmetic from the graphs' RTF there) and has not
-been shown on this one. Trials already
+So ≤ 60 min holds on this host in its faster states (measured once, 46.9 min) and by arithmetic
+in the state of the 00:04 run; in its slowest states seen (RTF 0.2-0.3 two at once) it would not.
+Trials already
 run with the same plan, dataset and model are reused (``trials/<method>/reuse_key.json``), so a
 re-run after a learner change runs only the methods whose model changed. ``--cap``,
 ``--trials-per-position``, ``--random``, ``--overshoot`` and ``--parallel`` are the knobs.
