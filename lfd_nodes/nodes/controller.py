@@ -204,7 +204,7 @@ class ControllerNode(Node):
         self.answered = 0
         self.rejected = 0
         self.watchdog_commands = 0
-        self.late = 0               # samples of a previous episode taken after the next one began
+        self.late = 0               # single-input path: samples of a previous episode taken after the next began
         self._episode_start_ns = 0
         self._last_log: dict[str, float] = {}
         self._last_watchdog_ns = None
@@ -328,8 +328,8 @@ class ControllerNode(Node):
 
     def close(self):
         self.get_logger().info(
-            f"answered {self.answered} input samples ({self.rejected} rejected, {self._late_total()} of a "
-            "previous episode dropped), "
+            f"answered {self.answered} input samples ({self.rejected} rejected, {self._late_total()} late "
+            "ones dropped: of a previous episode, or of a tick already answered), "
             f"{self.watchdog_commands} watchdog zero commands, {self.policy.n_nonfinite} non-finite "
             "model outputs replaced by zero")
 
