@@ -138,6 +138,9 @@ def test_one_command_per_input_with_its_stamp_and_the_policys_output(world, tmp_
     for k, (s, wk) in enumerate(zip(stamps, w)):
         if k == reset_at:
             io.episode_start(1, s)
+            # a sample of the previous episode arriving after the notice: dropped, not answered
+            # from the new episode's state (the sim starts the next episode without a pause)
+            io.wrench(stamps[k - 1], w[k - 1])
         io.tick(s, wk, frame="ft_sensor" if k == frame_at else "ft_sensor_base_aligned")
         if k == dup_at:
             io.wrench(s, wk)  # the same tick again: not a new tick, no second answer
