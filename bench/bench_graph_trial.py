@@ -153,6 +153,11 @@ def main(argv=None) -> int:
             f"{rtf:.2f} x ({s['sim_s']} s sim in {s['episode_wall_s']} s, {s['messages']} msgs, "
             f"{s['losses']} lost{', ' + '; '.join(s['problems']) if s['problems'] else ''})", ok)
     done = [s for s in results.values() if "error" not in s]
+    for s in done:
+        # what a graph costs besides its episodes: its start and stop, and any
+        # wall pause between episodes (sim episode_gap_s, 0 since 2026-12-21; it was 0.3 s each)
+        row("trial graph: wall time beyond its episodes (graph start and stop)", "report",
+            f"{s['job_wall_s'] - s['episode_wall_s']:.1f} s for {s['demos']} episode(s)", None)
     if done:
         sim = sum(s["sim_s"] for s in done)
         row(f"trial graphs, all {a.parallel} together: sim s per wall s (what sets the evaluation's time)",
