@@ -205,7 +205,6 @@ class ControllerNode(Node):
         self.rejected = 0
         self.watchdog_commands = 0
         self.late = 0               # single-input path: samples of a previous episode taken after the next began
-        self._episode_start_ns = 0
         self._last_log: dict[str, float] = {}
         self._last_watchdog_ns = None
 
@@ -217,8 +216,7 @@ class ControllerNode(Node):
         self.validator.reset()
         # A sample of the previous episode taken after this notice (the notice is dispatched
         # first in a wait, and the sim starts the next episode without a wall pause) is dropped,
-        # never answered from the new episode's state.
-        self._episode_start_ns = notice.stamp_ns
+        # never answered from the new episode's state (loop.episode_start_ns).
         if self.cfg.mode == "gmra_position":
             self.sync.reset(notice.stamp_ns)
         if self.cfg.mode == "impedance":
@@ -250,7 +248,7 @@ class ControllerNode(Node):
         except CdrDecodeError as e:
             self._undecodable(e)
             return
-        if stamp_ns < self._episode_start_ns:
+        if stamp_ns < self.loop.episode_start_ns:
             self.late += 1
             return
         rejection = self.validator.check(stamp_ns, frame_id, wrench)

@@ -70,11 +70,10 @@ class ImpedanceIO:
         self.sync.reset(start_ns)
         self.policy.reset()
         self._legs = []            # (stamp_ns, pose7), newest last, a few frames deep
-        self._floor_ns = -1 if start_ns is None else int(start_ns)
 
     def on_mocap(self, msg: PoseStamped):
         stamp_ns = stamp_to_ns(msg.header.stamp)
-        if stamp_ns < self._floor_ns:
+        if stamp_ns < self.loop.episode_start_ns:
             return   # the previous episode's leg
         p, o = msg.pose.position, msg.pose.orientation
         self._legs.append((stamp_ns, (p.x, p.y, p.z, o.x, o.y, o.z, o.w)))

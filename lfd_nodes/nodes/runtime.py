@@ -92,6 +92,9 @@ class NodeLoop:
 
     def __init__(self, node, *, reads_clock: bool = True):
         self.node = node
+        # the current episode's start stamp (follow_episodes): a sample stamped before it is a
+        # late one of the previous episode, which a node drops
+        self.episode_start_ns = 0
         self.reads_clock = bool(reads_clock)
         if not self.reads_clock:
             time_source = getattr(node, "_time_source", None)
@@ -146,6 +149,8 @@ class NodeLoop:
             except EpisodeError as e:
                 self.node.get_logger().error(f"ignoring bad episode notice: {e}")
                 return
+            if notice.event == "start":
+                self.episode_start_ns = notice.stamp_ns
             handler = on_start if notice.event == "start" else on_end
             if handler is not None:
                 handler(notice)
