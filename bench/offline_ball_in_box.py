@@ -8,7 +8,7 @@ The learner is :func:`lfd_nodes.jobs.learn.learn` (or ``--model`` reuses a file)
 :meth:`lfd_nodes.control.gmra_policy.GMRaPolicy.from_file` with the controller node's defaults, the loop
 :func:`lfd_nodes.eval.offline.run_offline` (rig -> FTFilterCore -> policy -> rig, 2-tick command delay as
 the lockstep graph). Starts and seeds are the evaluation's
-(:func:`lfd_nodes.eval.trials.evaluation_starts` with 1 trial per trained position, trial ``i`` seeded
+(:func:`lfd_nodes.eval.trials.evaluation_starts` with ``--per-position`` trials per trained position (1; the job: 3), trial ``i`` seeded
 ``TRIAL_SEED + i``), so a row here predicts the graph trial of the same index
 (docs/ball_in_box_learning.md §5). Prints one ``figure | target | value | pass/fail`` row per group, and
 where the ball lay at the end of each failed trial (u, v in the floor-centred box frame, m).
@@ -55,6 +55,8 @@ def main(argv=None) -> int:
     ap.add_argument("dataset", type=Path)
     ap.add_argument("--model", type=Path, help="reuse this model file instead of learning one")
     ap.add_argument("--random", type=int, default=20)
+    ap.add_argument("--per-position", type=int, default=1,
+                    help="trials per trained position (the whole job's evaluation: 3)")
     ap.add_argument("--overshoot", type=int, default=0, help="overshoot starts (the evaluation's o00 ...)")
     ap.add_argument("--cap", type=float, default=20.0)
     ap.add_argument("--jobs", type=int, default=2)
@@ -91,7 +93,7 @@ def main(argv=None) -> int:
                           progress=lambda line: None, **kw)
         print(f"learned: {report['output_kind']} outputs, inputs {report['features']['selected']}, "
               f"{report['n_states']} states (BIC), model {model}", flush=True)
-    ics, labels = evaluation_starts(trials_per_position=1, n_random=a.random, n_overshoot=a.overshoot)
+    ics, labels = evaluation_starts(trials_per_position=a.per_position, n_random=a.random, n_overshoot=a.overshoot)
     with Pool(a.jobs) as pool:
         res = sorted(pool.map(_trial, [(model, i, ic, a.cap, a.min_transition) for i, ic in enumerate(ics)]))
     print(" ".join(f"{labels[i]}:{'ok' if s else 'X'}{t:.1f}" for i, s, t, _, _ in res))
@@ -103,7 +105,8 @@ def main(argv=None) -> int:
     n_tr, n_rd = sum(r[1] for r in trained), sum(r[1] for r in rnd)
     times = [r[2] for r in trained if r[1]]
     what = "rules" if a.policy == "rules" else "HMM+GMRa"
-    row(f"offline {what} trained positions", "10/10", f"{n_tr}/10", n_tr == 10)
+    row(f"offline {what} trained positions", f"{len(trained)}/{len(trained)}", f"{n_tr}/{len(trained)}",
+        n_tr == len(trained))
     row(f"offline {what} random starts", ">= 90 %", f"{n_rd}/{len(rnd)}", n_rd >= 0.9 * len(rnd))
     if over:
         n_ov = sum(r[1] for r in over)
