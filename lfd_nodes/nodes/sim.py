@@ -32,10 +32,21 @@ goes compliant, the people let go).
 Episodes: ``episodes`` boundaries are announced on ``episode``
 (:mod:`lfd_nodes.episode`); the sim waits until every subscriber has
 acknowledged a notice before publishing the next tick.
+
+One rig per ``ROS_DOMAIN_ID`` (DESIGN.md §2): two graphs in one domain hear
+each other's topics (the other rig's ``joint_states`` reach this rig's filter
+and controller, which reject them, and both sims then wait out every tick).
+Another ``/clock`` publisher is how the sim sees a second rig (``/clock`` is
+global: namespaces do not separate it). At the start it waits for it to leave
+(a graph just stopped may linger in discovery for a few seconds) and gives up
+after ``start_timeout_s``, naming it; during a run it checks once per second
+of sim time and, when one appears, logs an error naming it and marks the
+episode non-deterministic (its bags may hold the other rig's samples).
 """
 from __future__ import annotations
 
 import json
+import os
 import time
 from dataclasses import dataclass, field
 
@@ -299,6 +310,7 @@ class SimNode(Node):
         self.latencies_s: list[float] = []
         self.published: dict[str, int] = {}
         self.finished = False
+        self._other_rig_logged = set()   # episodes whose other-rig error was logged
 
     # -- commands -------------------------------------------------------------------
     def on_command(self, inp: CommandInput, cdr: bytes):
@@ -458,6 +470,11 @@ class SimNode(Node):
                     waiting.append(f"{n} subscribers on {topic} (have {have})")
                 if pub is None and self.count_publishers(name) == 0:
                     waiting.append(f"a publisher of {topic}")
+            others = self._other_rigs()
+            if others:
+                waiting.append(f"the other rig in ROS_DOMAIN_ID {_domain_id()} to leave ({', '.join(others)} "
+                               "also publish /clock: one rig per domain, DESIGN.md §2; give each job its own "
+                               "domain, at least 10 apart, since a job's trial graphs take the next ids)")
             have = self.pub_episode.get_subscription_count()
             if have < self.cfg.wait_for_episode_subscribers:
                 waiting.append(f"{self.cfg.wait_for_episode_subscribers} subscribers on episode "
@@ -479,6 +496,27 @@ class SimNode(Node):
                 raise RuntimeError(f"sim: gave up after {self.cfg.start_timeout_s} s waiting for "
                                    + " and ".join(waiting))
             self.loop.spin_once(0.05)
+
+    def _other_rigs(self) -> list:
+        """The nodes besides this one that publish ``/clock`` (``namespace/name``): another rig in
+        this domain (module docstring)."""
+        names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                 for i in self.get_publishers_info_by_topic(self.pub_clock.topic_name)]
+        own = f"{self.get_namespace().rstrip('/')}/{self.get_name()}"
+        if own in names:
+            names.remove(own)
+        return names
+
+    def _check_other_rigs(self, index: int) -> bool:
+        """During an episode: False (logged once per episode) when another rig publishes here."""
+        others = self._other_rigs()
+        if others and index not in self._other_rig_logged:
+            self._other_rig_logged.add(index)
+            self.get_logger().error(
+                f"episode {index}: another rig in ROS_DOMAIN_ID {_domain_id()} ({', '.join(others)} also publish "
+                "/clock): its topics reach this graph; episode marked non-deterministic (one rig per domain, "
+                "DESIGN.md §2)")
+        return not others
 
     def _commanded_inputs(self):
         """The inputs ``wait_for_commands`` waits for: those of ``lockstep_inputs``,
@@ -589,6 +627,8 @@ class SimNode(Node):
                 while (slack := target - time.monotonic()) > 0:
                     self.loop.spin_once(slack)
                 self._check_stale(stamp)
+            if j % 1000 == 999 and not self._check_other_rigs(index):
+                deterministic = False
             self.rig.step()
             self.k += 1
             j += 1
@@ -667,6 +707,10 @@ class SimNode(Node):
                     f"(> command_timeout_s {self.cfg.command_timeout_s}); applying its safe value")
                 inp.apply(inp.hold())
                 inp.latest_stamp = None
+
+
+def _domain_id() -> str:
+    return os.environ.get("ROS_DOMAIN_ID", "0")
 
 
 def main(args=None):
