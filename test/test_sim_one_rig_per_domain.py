@@ -33,8 +33,8 @@ def test_a_second_rig_in_one_domain_is_refused_and_both_name_it(tmp_path):
         rc = b.wait("sim", timeout=40)
         log_b = (tmp_path / "b" / "sim.log").read_text(errors="replace")
         assert rc != 0, log_b
-        assert f"the other rig in ROS_DOMAIN_ID {domain} to leave (/sim also publish /clock" in log_b, log_b
+        assert f"the other rig in ROS_DOMAIN_ID {domain} to leave (/sim publishes /clock too" in log_b, log_b
         assert "episode 0 start" not in log_b, log_b
-        assert _wait_for_text(log_a, f"another rig in ROS_DOMAIN_ID {domain} (/other/sim also publish", 10), \
+        assert _wait_for_text(log_a, f"another rig in ROS_DOMAIN_ID {domain} (/other/sim publishes /clock too)", 10), \
             log_a.read_text(errors="replace")
         assert a.alive("sim"), "the running rig must keep running"

@@ -472,9 +472,9 @@ class SimNode(Node):
                     waiting.append(f"a publisher of {topic}")
             others = self._other_rigs()
             if others:
-                waiting.append(f"the other rig in ROS_DOMAIN_ID {_domain_id()} to leave ({', '.join(others)} "
-                               "also publish /clock: one rig per domain, DESIGN.md §2; give each job its own "
-                               "domain, at least 10 apart, since a job's trial graphs take the next ids)")
+                waiting.append(f"the other rig in ROS_DOMAIN_ID {_domain_id()} to leave ({_publish(others)} /clock "
+                               "too: one rig per domain, DESIGN.md §2; give each job its own domain, at least "
+                               "10 apart, since a job's trial graphs take the next ids)")
             have = self.pub_episode.get_subscription_count()
             if have < self.cfg.wait_for_episode_subscribers:
                 waiting.append(f"{self.cfg.wait_for_episode_subscribers} subscribers on episode "
@@ -516,9 +516,8 @@ class SimNode(Node):
         if others and index not in self._other_rig_logged:
             self._other_rig_logged.add(index)
             self.get_logger().error(
-                f"episode {index}: another rig in ROS_DOMAIN_ID {_domain_id()} ({', '.join(others)} also publish "
-                "/clock): its topics reach this graph; episode marked non-deterministic (one rig per domain, "
-                "DESIGN.md §2)")
+                f"episode {index}: another rig in ROS_DOMAIN_ID {_domain_id()} ({_publish(others)} /clock too): "
+                "its topics reach this graph; episode marked non-deterministic (one rig per domain, DESIGN.md §2)")
         return not others
 
     def _commanded_inputs(self):
@@ -714,6 +713,10 @@ class SimNode(Node):
 
 def _domain_id() -> str:
     return os.environ.get("ROS_DOMAIN_ID", "0")
+
+
+def _publish(names) -> str:
+    return ", ".join(names) + (" publishes" if len(names) == 1 else " publish")
 
 
 def main(args=None):
