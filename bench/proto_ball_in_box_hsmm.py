@@ -117,9 +117,7 @@ class ExplicitDurationGMRa(GMRa):
         self._alpha = None
 
     def step(self, x):
-        diff = np.asarray(x, dtype=float) - self._mu_in
-        zz = np.matmul(self._chol_in_inv, diff[:, :, None])[:, :, 0]
-        log_b = self._log_norm - 0.5 * np.einsum("ki,ki->k", zz, zz)
+        diff, log_b = self.input_terms(x)
         b = np.exp(log_b - log_b.max())
         if self._alpha is None:
             alpha = np.zeros(self._hazard.shape)
@@ -133,7 +131,7 @@ class ExplicitDurationGMRa(GMRa):
         alpha /= alpha.sum()
         self._alpha = alpha
         self.h = alpha.sum(axis=1)
-        return self.h @ self._mu_out + (self.h[:, None] * diff).ravel() @ self._regression_flat
+        return self.regress(self.h, diff)
 
 
 def make_policy(model_path, hazard, min_transition=1e-4):

@@ -313,13 +313,7 @@ class GMRa:
         y : ndarray, shape (O,)
             Predicted output.
         """
-        x = np.asarray(x, dtype=float)
-        if x.shape != (self.n_inputs,):
-            raise LearningError(
-                f"GMRa.step expects x of shape ({self.n_inputs},), got {x.shape}")
-        diff = x - self._mu_in                                         # (K, I)
-        z = np.matmul(self._chol_in_inv, diff[:, :, None])[:, :, 0]
-        log_b = self._log_norm - 0.5 * np.einsum("ki,ki->k", z, z)
+        diff, log_b = self.input_terms(x)
         if self._first or not self._sequential:
             log_prior = self._log_startprob
             self._first = False
@@ -331,4 +325,20 @@ class GMRa:
         h = np.exp(log_alpha)
         h /= h.sum()
         self.h = h
+        return self.regress(h, diff)
+
+    def input_terms(self, x):
+        """``(x - mu_i^I (K, I), log N(x; mu_i^I, Sigma_i^II) (K,))`` for one input, the two pieces
+        of a step besides the forward recursion (an explicit-duration variant reuses them:
+        ``bench/proto_ball_in_box_hsmm.py``)."""
+        x = np.asarray(x, dtype=float)
+        if x.shape != (self.n_inputs,):
+            raise LearningError(
+                f"GMRa.step expects x of shape ({self.n_inputs},), got {x.shape}")
+        diff = x - self._mu_in                                         # (K, I)
+        z = np.matmul(self._chol_in_inv, diff[:, :, None])[:, :, 0]
+        return diff, self._log_norm - 0.5 * np.einsum("ki,ki->k", z, z)
+
+    def regress(self, h, diff):
+        """Eq. (4.11) with weights ``h`` (K,) and ``diff`` from :meth:`input_terms`."""
         return h @ self._mu_out + (h[:, None] * diff).ravel() @ self._regression_flat

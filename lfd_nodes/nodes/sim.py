@@ -46,7 +46,6 @@ episode non-deterministic (its bags may hold the other rig's samples).
 from __future__ import annotations
 
 import json
-import os
 import time
 from dataclasses import dataclass, field
 
@@ -310,7 +309,6 @@ class SimNode(Node):
         self.latencies_s: list[float] = []
         self.published: dict[str, int] = {}
         self.finished = False
-        self._other_rig_logged = set()   # episodes whose other-rig error was logged
 
     # -- commands -------------------------------------------------------------------
     def on_command(self, inp: CommandInput, cdr: bytes):
@@ -472,9 +470,9 @@ class SimNode(Node):
                     waiting.append(f"a publisher of {topic}")
             others = self._other_rigs()
             if others:
-                waiting.append(f"the other rig in ROS_DOMAIN_ID {_domain_id()} to leave ({_publish(others)} /clock "
-                               "too: one rig per domain, DESIGN.md §2; give each job its own domain, at least "
-                               "10 apart, since a job's trial graphs take the next ids)")
+                waiting.append(f"the other rig in ROS_DOMAIN_ID {self.context.get_domain_id()} to leave "
+                               f"({_publish(others)} /clock too: one rig per domain, DESIGN.md §2; give each job "
+                               "its own domain, at least 10 apart, since a job's trial graphs take the next ids)")
             have = self.pub_episode.get_subscription_count()
             if have < self.cfg.wait_for_episode_subscribers:
                 waiting.append(f"{self.cfg.wait_for_episode_subscribers} subscribers on episode "
@@ -509,16 +507,6 @@ class SimNode(Node):
         if own in names:
             names.remove(own)
         return names
-
-    def _check_other_rigs(self, index: int) -> bool:
-        """During an episode: False (logged once per episode) when another rig publishes here."""
-        others = self._other_rigs()
-        if others and index not in self._other_rig_logged:
-            self._other_rig_logged.add(index)
-            self.get_logger().error(
-                f"episode {index}: another rig in ROS_DOMAIN_ID {_domain_id()} ({_publish(others)} /clock too): "
-                "its topics reach this graph; episode marked non-deterministic (one rig per domain, DESIGN.md §2)")
-        return not others
 
     def _commanded_inputs(self):
         """The inputs ``wait_for_commands`` waits for: those of ``lockstep_inputs``,
@@ -600,6 +588,7 @@ class SimNode(Node):
         wall0 = time.monotonic()
         d = c.command_delay_ticks
         waited = [inp for inp in self.inputs.values() if inp.waited]
+        other_rig = False   # seen in this episode (then logged once, and no longer checked)
         j = 0
         while endless or j < max_ticks:
             stamp = start_ns + j * self.dt_ns
@@ -629,8 +618,12 @@ class SimNode(Node):
                 while (slack := target - time.monotonic()) > 0:
                     self.loop.spin_once(slack)
                 self._check_stale(stamp)
-            if j % 1000 == 999 and not self._check_other_rigs(index):
-                deterministic = False
+            if j % 1000 == 999 and not other_rig and (others := self._other_rigs()):
+                other_rig, deterministic = True, False
+                self.get_logger().error(
+                    f"episode {index}: another rig in ROS_DOMAIN_ID {self.context.get_domain_id()} "
+                    f"({_publish(others)} /clock too): its topics reach this graph; episode marked "
+                    "non-deterministic (one rig per domain, DESIGN.md §2)")
             self.rig.step()
             self.k += 1
             j += 1
@@ -709,10 +702,6 @@ class SimNode(Node):
                     f"(> command_timeout_s {self.cfg.command_timeout_s}); applying its safe value")
                 inp.apply(inp.hold())
                 inp.latest_stamp = None
-
-
-def _domain_id() -> str:
-    return os.environ.get("ROS_DOMAIN_ID", "0")
 
 
 def _publish(names) -> str:
