@@ -1,6 +1,7 @@
 """One rig per ROS_DOMAIN_ID (DESIGN.md §2): a second sim in a running rig's domain refuses to
-start and names the rig it met; the running sim logs the intruder and marks its episode
-non-deterministic. Both real processes over Fast DDS; the second one is namespaced, because
+start and names the rig it met (or, when discovery was slower than its start, names it during
+its episode and marks the episode non-deterministic); the running sim logs the intruder and
+marks its episode non-deterministic. Both real processes over Fast DDS; the second one is namespaced, because
 namespaces do not separate /clock.
 
 Found the hard way: two jobs started in domains 81 and 82 (the first job's trial graphs took 82
@@ -29,12 +30,19 @@ def test_a_second_rig_in_one_domain_is_refused_and_both_name_it(tmp_path):
         a.start(NodeSpec("sim", params=running))
         log_a = tmp_path / "a" / "sim.log"
         assert _wait_for_text(log_a, "episode 0 start", 30), log_a.read_text(errors="replace")
-        b.start(NodeSpec("sim", namespace="/other", params=dict(running, start_timeout_s=4.0)))
+        b.start(NodeSpec("sim", namespace="/other", params=dict(running, start_timeout_s=4.0,
+                                                                 episode_duration_s=3.0)))
         rc = b.wait("sim", timeout=40)
         log_b = (tmp_path / "b" / "sim.log").read_text(errors="replace")
-        assert rc != 0, log_b
-        assert f"the other rig in ROS_DOMAIN_ID {domain} to leave (/sim publishes /clock too" in log_b, log_b
-        assert "episode 0 start" not in log_b, log_b
+        if rc != 0:
+            # the usual case: it discovered the running rig before its first tick and refused
+            assert f"the other rig in ROS_DOMAIN_ID {domain} to leave (/sim publishes /clock too" in log_b, log_b
+            assert "episode 0 start" not in log_b, log_b
+        else:
+            # discovery was slower than its start (seen once in a suite run under load): the
+            # run-time check names the other rig and the episode is marked non-deterministic
+            assert f"episode 0: another rig in ROS_DOMAIN_ID {domain} (/sim publishes /clock too)" in log_b, log_b
+            assert "NON-DETERMINISTIC" in log_b, log_b
         assert _wait_for_text(log_a, f"another rig in ROS_DOMAIN_ID {domain} (/other/sim publishes /clock too)", 10), \
             log_a.read_text(errors="replace")
         assert a.alive("sim"), "the running rig must keep running"

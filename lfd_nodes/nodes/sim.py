@@ -41,7 +41,10 @@ global: namespaces do not separate it). At the start it waits for it to leave
 (a graph just stopped may linger in discovery for a few seconds) and gives up
 after ``start_timeout_s``, naming it; during a run it checks once per second
 of sim time and, when one appears, logs an error naming it and marks the
-episode non-deterministic (its bags may hold the other rig's samples).
+episode non-deterministic (its bags may hold the other rig's samples). The
+start check sees only what discovery has found by then: a sim that starts
+within the discovery delay of another rig (seen in a suite run under load) is
+caught by the run-time check instead, on both sides.
 """
 from __future__ import annotations
 
@@ -489,7 +492,9 @@ class SimNode(Node):
                 settle = time.monotonic() + self.cfg.start_settle_s
                 while time.monotonic() < settle:
                     self.loop.spin_once(0.05)
-                return
+                if not self._other_rigs():   # discovered while settling: wait for it to leave
+                    return
+                continue
             if time.monotonic() > deadline:
                 raise RuntimeError(f"sim: gave up after {self.cfg.start_timeout_s} s waiting for "
                                    + " and ".join(waiting))
@@ -646,7 +651,7 @@ class SimNode(Node):
                        **self._latency_stats()}, **common))
         self.get_logger().info(
             f"episode {index} end: {outcome}, {j} ticks, real-time factor {rtf:.2f}"
-            + ("" if deterministic else ", NON-DETERMINISTIC (a lockstep wait timed out)"))
+            + ("" if deterministic else ", NON-DETERMINISTIC (a lockstep wait timed out, or another rig in the domain)"))
 
     def _latency_stats(self) -> dict:
         if not self.latencies_s:
