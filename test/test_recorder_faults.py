@@ -80,9 +80,15 @@ def test_sigkill_loses_at_most_100_ms_after_recover(tmp_path):
             listener.loop.spin_once(0)  # what the sim has published up to the kill
             os.kill(g.procs["recorder"].pid, signal.SIGKILL)
             last_published = _stamp_ns(got[-1])
-            # What the recorder had taken: its last progress notice (every 20 messages).
-            last_taken = string_stamp_ns(progress[-1])
             rc = g.wait("recorder", timeout=10)
+            # What the recorder had taken: its last progress notice (sent whenever its oldest
+            # newest stamp advances 20 ms). Notices it sent before it died are still on their
+            # way to the listener under load: take them all before reading the last one.
+            n = -1
+            while len(progress) != n:
+                n = len(progress)
+                listener.spin_until(lambda: len(progress) > n, 0.5)
+            last_taken = string_stamp_ns(progress[-1])
     finally:
         listener.close()
     assert rc == -signal.SIGKILL
@@ -91,10 +97,11 @@ def test_sigkill_loses_at_most_100_ms_after_recover(tmp_path):
     assert result.exit_code in (0, 3) and result.messages > 0, result
     bag = open_bag(result.output)
     stamps = np.array([_stamp_ns(c) for c in bag.payloads("/joint_states")[1]])
-    # The listener and the progress notices both lag the recorder a little under load; the
-    # most recent of the two is a lower bound of what the recorder had taken at the kill.
-    taken = max(last_taken, last_published)
-    file_loss_ms = (taken - stamps[-1]) / 1e6
+    # The bound is on what the recorder had taken. Its last notice is within 20 ms below that;
+    # what the sim had published is not a bound (realtime pacing does not wait for the
+    # recorder, so under load the sim's newest ticks may still sit in the recorder's DDS
+    # queue, never taken: CI once saw the sim 176 ms ahead of the recorder's last notice).
+    file_loss_ms = (last_taken - stamps[-1]) / 1e6
     gaps = int(np.sum(np.diff(stamps) != DT_NS))
     print(f"SIGKILL: sim published >= {last_published} ns, recorder had taken >= {last_taken} ns, "
           f"recovered up to {stamps[-1]} ns: {file_loss_ms:.1f} ms before the kill missing, "
