@@ -86,12 +86,10 @@ def _wait_topics(*, controller: bool) -> str:
     """The sim's ``wait_for_topics``: subscribers each topic must have before the first tick.
     Demonstrations: the partner and the recorder watch task/...; ft_filter and the recorder
     take the raw wrench, the recorder the compensated one. Trials: the controller takes the
-    compensated wrench too, and the recorder does not record the raw one. (mocap/leg is
-    published from the first mocap frame on, so it cannot be waited for here; the controller
-    and the recorder subscribe it when they start, before the sim sees their other
-    subscriptions.)"""
+    compensated wrench too, and the recorder does not record the raw one. mocap/leg: the
+    recorder, and in trials the controller (its publisher exists before the run, Rig.extras)."""
     waits = {"task/leg": 2, "task/assembly": 2, "ft_sensor/raw": 1 if controller else 2,
-             "ft_sensor/compensated": 2 if controller else 1}
+             "ft_sensor/compensated": 2 if controller else 1, "mocap/leg": 2 if controller else 1}
     return json.dumps(waits)
 
 

@@ -227,7 +227,9 @@ class HapticNode(Node):
             seen = None
             if task_msg is not None:
                 seen = np.array([task_msg.point.x, task_msg.point.y, task_msg.point.z])
-            v = self.operator.step(stamp_ns * 1e-9, seen, felt, q)
+            # Episode time from the integer stamps (as the partner node): an episode's
+            # rounding, so a demonstration, does not depend on its place in the run.
+            v = self.operator.step((stamp_ns - self._episode_start_ns) * 1e-9, seen, felt, q)
         self.pub_cmd.publish(self._cmd.fill(stamp_ns, velocity=[float(x) for x in v]))
         self.pub_feedback.publish(self._feedback.fill(stamp_ns, wrench=[float(x) for x in felt]))
         if self._ticks % self.pose_every == 0:

@@ -116,7 +116,10 @@ class PartnerNode(Node):
 
     def on_tick(self, stamp_ns: int, msgs):
         js, leg_msg, asm_msg = msgs
-        t = stamp_ns * 1e-9
+        # Episode time, from the integer stamps: the people's timers (t - since) then round
+        # alike whatever the episode's place in the run (absolute sim time made an episode's
+        # last bits, and so a chaotic trial's outcome, depend on the episodes before it).
+        t = (stamp_ns - self._start_ns) * 1e-9
         if leg_msg is not None:
             p, o = leg_msg.pose.position, leg_msg.pose.orientation
             self.tracker.leg_sample(t, (p.x, p.y, p.z, o.x, o.y, o.z, o.w))

@@ -279,12 +279,15 @@ class SimNode(Node):
         self.pub_events = self.create_publisher(String, topics.TASK_EVENTS, qos.EVENTS)
         self.pub_episode = self.create_publisher(String, topics.EPISODE, qos.EVENTS)
         self.pub_task = {}
+        self._undeclared = set()
         # Ground-truth publishers exist before the run, so subscribers match
         # them before the first tick (a publisher made on first use loses the
         # samples published before discovery completes).
         self.rig.reset(None, seed=0)
         for name, value in self.rig.ground_truth().items():
             self._task_publisher(f"task/{name}", np.asarray(value))
+        for name, size in self.rig.extras.items():   # mocap frames too (Rig.extras)
+            self._task_publisher(f"mocap/{name}", np.zeros(size))
         self.inputs = make_inputs(self.rig)
         if isinstance(self.cfg.lockstep_inputs, list):
             unknown = [n for n in self.cfg.lockstep_inputs if n not in self.inputs]
@@ -389,6 +392,15 @@ class SimNode(Node):
     def _publish_tick(self, stamp_ns: int, local_tick: int):
         self.pub_clock.publish(self._clock_template.fill(stamp_ns))   # raw: 3.5 µs against 7 µs typed
         frame = self.rig.read_sensors()
+        # Mocap frames before the tick's joints and wrench: a node that uses the latest frame
+        # at each tick (the impedance controller) gets it in the same receive order ahead of
+        # the tick's inputs, never one tick late.
+        for name, value in frame.extra.items():
+            if name not in self.rig.extras and name not in self._undeclared:
+                self._undeclared.add(name)
+                self.get_logger().warning(f"rig {self.cfg.rig!r} sends mocap/{name}, not in its Rig.extras: "
+                                          "its publisher is made now, and its first samples may be late or lost")
+            self._publish_array(f"mocap/{name}", value, stamp_ns, topics.FRAME_MOCAP)
         # Refilled CDR payloads (lfd_nodes.bag.cdr_fast: rclpy's layout, zeroed padding):
         # converting a JointState to C and serializing it cost ~25 µs a tick.
         pos, vel, eff = frame.position.tolist(), frame.velocity.tolist(), frame.effort.tolist()
@@ -411,8 +423,6 @@ class SimNode(Node):
         if self.cfg.pacing == "realtime":
             self._pub_wall[stamp_ns] = time.perf_counter()
             self._pub_wall.pop(stamp_ns - 200 * self.dt_ns, None)
-        for name, value in frame.extra.items():
-            self._publish_array(f"mocap/{name}", value, stamp_ns, topics.FRAME_MOCAP)
         if local_tick % self.cfg.task_every == 0:
             for name, value in self.rig.ground_truth().items():
                 self._publish_array(f"task/{name}", value, stamp_ns, topics.FRAME_MOCAP)

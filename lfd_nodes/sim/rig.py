@@ -121,6 +121,12 @@ class Rig(abc.ABC):
     joint_names: tuple = ()
     dt: float = 0.001  # s, the 1 kHz physics and control rate (thesis §1.4.1)
     accepts = ("joint_command",)  # command topics this rig accepts
+    #: The named readings of :attr:`SensorFrame.extra` and their sizes (3 or 7), even
+    #: those that come only on some ticks (the table's 30 Hz mocap): the sim makes their
+    #: ``mocap/<name>`` publishers before the run, so subscribers match them before the
+    #: first tick (a publisher made at its first sample delayed that sample by a discovery
+    #: round, and the controller used the leg pose a few ticks late in a run's first trial).
+    extras: dict = {}
 
     @abc.abstractmethod
     def reset(self, initial_condition=None, seed: int = 0) -> dict:

@@ -369,6 +369,7 @@ class TableAssemblyRig(Rig):
     name = "table_assembly"
     joint_names = kin.LWR_JOINTS
     accepts = ("wrench_command", "partner_wrench", "teacher_wrench")
+    extras = {"leg": 7}   # the 30 Hz mocap frame of the active leg (Rig.extras)
     skip_stages = True   # False: a full mj_step every tick (the reference for a test)
     #: the frame_id each input accepts (the sim node rejects others)
     input_frames = {"wrench_command": WRENCH_COMMAND_FRAMES, "partner_wrench": PARTNER_FRAMES,

@@ -58,13 +58,14 @@ def nominal_compensator(rig) -> ForceCompensator:
 
 
 def run_ball_in_box_episode(rig, operator, initial_condition, seed: int, *, time_cap: float = 30.0,
-                            command_delay_ticks: int = 2, start_time: float = 1.0) -> EpisodeResult:
+                            command_delay_ticks: int = 2, start_time: float = 0.0) -> EpisodeResult:
     """Run one demonstration of ``operator`` (a
     :class:`~lfd_nodes.teachers.ball_in_box.BallInBoxOperator`) on ``rig`` (a
     :class:`~lfd_nodes.sim.ball_in_box.BallInBoxRig`).
 
-    ``seed`` seeds both the rig and the operator; ``start_time`` is the sim
-    time of the episode's first tick (the graph's clock starts at t > 0).
+    ``seed`` seeds both the rig and the operator; ``start_time`` is the time
+    the operator is given at the episode's first tick: 0, as the haptic node
+    gives it (episode time, so an episode rounds alike wherever it falls in a run).
     """
     used = rig.reset(initial_condition, seed=seed)
     compensator = nominal_compensator(rig)

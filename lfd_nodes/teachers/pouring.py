@@ -465,7 +465,7 @@ def drink_volumes(phases, glass_ml, dt: float) -> list:
 
 def run_pouring_execution(rig, operator: PouringOperator, fill_ml: float | None, seed: int, *,
                           time_cap: float = 45.0, command_delay_ticks: int = 2,
-                          task_every: int = 10, start_time: float = 1.0) -> ExecutionResult:
+                          task_every: int = 10, start_time: float = 0.0) -> ExecutionResult:
     """One execution of ``operator`` on ``rig`` (a :class:`~lfd_nodes.sim.pouring.PouringRig`),
     what the graph does (DESIGN.md §2–3) in one process: the rig at 1 ms, a
     stand-in ``ft_filter`` (static/dynamic compensation of the NOMINAL
