@@ -11,14 +11,17 @@ wires it:
 - ``mocap/leg`` (PoseStamped, 30 Hz, frame ``mocap`` = ``base_link`` on this
   rig): the latest frame stamped at or before the tick is the leg frame's
   pose. It is dispatched before the data topics of the same wait, and the
-  sim publishes it right after the tick's joint states, ahead of the
-  filter's output: in lockstep the frame of a tick is in before the tick is
-  answered (CHOICE: the mocap ticks follow a seeded phase the controller
-  cannot predict, so it is not an exact-stamp slot). KNOWN LIMIT: DDS does
-  not order samples across writers, and at load average ~12 on 2 cores two
-  of 18 table trials got a frame one tick after the tick it is stamped for;
-  the model steps then start a tick later and the trial is not exactly
-  replayable (the evaluation reports it per trial: "replay = commands");
+  sim publishes it first in its tick, before the joint states and ahead of
+  the filter's output, from a publisher made before the run (``Rig.extras``;
+  until session 18 it was made at the first frame, and a run's first trial
+  got that frame a few ticks late): in lockstep the frame of a tick is in
+  before the tick is answered (CHOICE: the mocap ticks follow a seeded phase
+  the controller cannot predict, so it is not an exact-stamp slot). KNOWN
+  LIMIT: DDS does not promise an order across writers; under heavy load a
+  frame may still come a tick late (before session 18: 2 of 18 trials at
+  load average ~12), the model steps then start a tick later and the trial
+  is not exactly replayable (the evaluation reports it per trial: "replay =
+  commands");
 - output: ``robot/wrench_command`` (WrenchStamped, frame
   ``ft_sensor_base_aligned``, F_d of Eq. (5.4), torques zero), one per
   tick, stamped with the tick.
