@@ -393,8 +393,8 @@ class SimNode(Node):
         self.pub_clock.publish(self._clock_template.fill(stamp_ns))   # raw: 3.5 µs against 7 µs typed
         frame = self.rig.read_sensors()
         # Mocap frames before the tick's joints and wrench: a node that uses the latest frame
-        # at each tick (the impedance controller) gets it in the same receive order ahead of
-        # the tick's inputs, never one tick late.
+        # at each tick (the impedance controller) then has it ahead of the tick's inputs (DDS
+        # does not promise an order across writers: nodes/controller_impedance.py notes).
         for name, value in frame.extra.items():
             if name not in self.rig.extras and name not in self._undeclared:
                 self._undeclared.add(name)
