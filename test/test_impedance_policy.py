@@ -190,3 +190,29 @@ def test_load_model_knows_the_impedance_kind_in_a_fresh_interpreter(trained, tmp
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "ImpedanceModel"
+
+
+def test_no_module_is_imported_once_the_ticks_run(trained, tmp_path):
+    """The first model step must not pay a first-call cost in the middle of a lockstep run: the
+    leg gate's scipy.stats import took 14 s at load ~10 and held the sim past its 2 s timeout.
+    In a fresh interpreter: build the policy, then the ticks up to and after the first model
+    step import nothing."""
+    import subprocess
+    import sys
+
+    model = trained[0]
+    path = save_model(tmp_path / "m.npz", model)
+    code = f"""
+import sys
+from lfd_nodes.control.impedance_policy import ImpedancePolicy
+p = ImpedancePolicy.from_file({str(path)!r})
+before = set(sys.modules)
+for k in range(3 * p.period_ticks):
+    p.update(10**9 + k * 10**6, [0.0] * 6, [0.5, 0.0, 0.4], [0.6, 0.0, 0.3, 0, 0, 0, 1.0], 10**9)
+assert p.engaged, p.reason
+new = sorted(set(sys.modules) - before)
+assert not new, new
+print("ok")
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr[-2000:]

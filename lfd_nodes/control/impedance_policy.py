@@ -452,6 +452,13 @@ class ImpedancePolicy:
         self.uses_leg = "leg" in model.frames
         self.stale_ns = int(round(limits.stale_s * 1e9))
         self.n_nonfinite = 0
+        # One model step now, on a neutral input, so its first-call costs are paid before any
+        # tick: the leg gate's chi-square bound imports scipy.stats, 14 s of wall time at load
+        # average ~10 on 2 cores, and a full trial's first model step held the lockstep sim
+        # past its 2 s timeout (two held commands, the trial marked non-deterministic).
+        self.model.influences(np.zeros((1, 3)), np.zeros((1, 6)),
+                              np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]]) if self.uses_leg else None,
+                              leg_gate=limits.leg_gate)
         self.reset()
 
     @classmethod
