@@ -20,3 +20,53 @@ def test_runs_every_job_and_reports_codes_and_last_lines(tmp_path):
 def test_parallel_must_be_positive(tmp_path):
     with pytest.raises(ValueError, match="parallel"):
         run_processes([], 0)
+
+
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])
+def test_a_job_that_recorded_first_stops_on_a_signal_with_its_children(tmp_path, sig):
+    """The ball-in-box job records (an rclpy monitor, then closed) and then runs its trial graphs
+    here. rclpy's signal handlers outlived the monitor and swallowed SIGTERM: the job could not
+    be stopped by `kill`. Now either signal stops it and the processes it started."""
+    import signal
+    import subprocess
+    import time
+
+    from graph_util import fresh_domain_id
+
+    pid_file = tmp_path / "child.pid"
+    code = f"""
+import os, sys
+from lfd_nodes.jobs.record import EpisodeMonitor
+from lfd_nodes.jobs.parallel import run_processes
+m = EpisodeMonitor(); m.close()
+child = [sys.executable, "-c", "import os, time; open({str(pid_file)!r}, 'w').write(str(os.getpid())); time.sleep(120)"]
+try:
+    run_processes([("sleeper", child, dict(os.environ), {str(tmp_path / 'c.log')!r})], 1, print)
+except KeyboardInterrupt:
+    raise SystemExit(130)
+"""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(fresh_domain_id()))
+    # a fresh session, so SIGINT is not inherited as ignored from a background shell
+    parent = subprocess.Popen([sys.executable, "-c", code], env=env, start_new_session=True,
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        end = time.monotonic() + 60
+        while not (pid_file.exists() and pid_file.read_text()) and time.monotonic() < end:
+            time.sleep(0.1)
+        assert pid_file.exists(), parent.communicate(timeout=5)[0] if parent.poll() is not None else "no child"
+        child = int(pid_file.read_text())
+        parent.send_signal(getattr(signal, sig))
+        out, _ = parent.communicate(timeout=30)
+        assert parent.returncode == 130, out
+        time.sleep(0.2)
+        with pytest.raises(ProcessLookupError):
+            os.kill(child, 0)
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+            parent.wait(timeout=10)
+        if pid_file.exists() and pid_file.read_text():
+            try:
+                os.kill(int(pid_file.read_text()), signal.SIGKILL)
+            except ProcessLookupError:
+                pass

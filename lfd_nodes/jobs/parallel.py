@@ -1,7 +1,9 @@
 """Run job processes side by side (e.g. one trial graph per method), a bounded number at once."""
 from __future__ import annotations
 
+import signal
 import subprocess
+import threading
 import time
 from pathlib import Path
 
@@ -19,6 +21,11 @@ def run_processes(jobs, parallel: int, progress=print) -> dict:
     if parallel < 1:
         raise ValueError(f"parallel must be >= 1, got {parallel!r}")
     running, pending, codes = [], list(jobs), {}
+    # SIGTERM (`kill`, a batch system's stop) takes Ctrl-C's path: the running graphs are stopped
+    # below, not left as orphans. Only the main thread may set a handler.
+    old_term = None
+    if threading.current_thread() is threading.main_thread():
+        old_term = signal.signal(signal.SIGTERM, _term_as_interrupt)
     try:
         while pending or running:
             while pending and len(running) < parallel:
@@ -46,4 +53,10 @@ def run_processes(jobs, parallel: int, progress=print) -> dict:
                 except subprocess.TimeoutExpired:
                     proc.kill()
             out.close()
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
     return codes
+
+
+def _term_as_interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")

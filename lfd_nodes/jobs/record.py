@@ -98,6 +98,11 @@ class EpisodeMonitor:
         self.loop.destroy()
         self.node.destroy_node()
         self._rclpy.try_shutdown()
+        # try_shutdown leaves rclpy's SIGINT/SIGTERM handlers in place, and with no context
+        # left they swallow the signal: a job that went on to its trial graphs could not be
+        # stopped by `kill` (session 18). Back to the process's own handlers.
+        from rclpy.signals import uninstall_signal_handlers
+        uninstall_signal_handlers()
 
 
 def ensure_domain_id(env=os.environ) -> int:
