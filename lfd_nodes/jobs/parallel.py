@@ -17,15 +17,17 @@ def run_processes(jobs, parallel: int, progress=print) -> dict:
         ``log_path``, whose last line is reported when it finishes.
     parallel : int >= 1.
     progress : callable taking one line of text.
+
+    Ctrl-C or SIGTERM stops the running processes (terminate, then kill after 20 s) and raises
+    ``KeyboardInterrupt``.
     """
     if parallel < 1:
         raise ValueError(f"parallel must be >= 1, got {parallel!r}")
     running, pending, codes = [], list(jobs), {}
     # SIGTERM (`kill`, a batch system's stop) takes Ctrl-C's path: the running graphs are stopped
     # below, not left as orphans. Only the main thread may set a handler.
-    old_term = None
-    if threading.current_thread() is threading.main_thread():
-        old_term = signal.signal(signal.SIGTERM, _term_as_interrupt)
+    main = threading.current_thread() is threading.main_thread()
+    old_term = signal.signal(signal.SIGTERM, _term_as_interrupt) if main else None
     try:
         while pending or running:
             while pending and len(running) < parallel:
@@ -53,8 +55,8 @@ def run_processes(jobs, parallel: int, progress=print) -> dict:
                 except subprocess.TimeoutExpired:
                     proc.kill()
             out.close()
-        if old_term is not None:
-            signal.signal(signal.SIGTERM, old_term)
+        if main:   # (None: a handler set outside Python, e.g. rclpy's; the default then)
+            signal.signal(signal.SIGTERM, signal.SIG_DFL if old_term is None else old_term)
     return codes
 
 
