@@ -10,6 +10,7 @@ had made the controllers reject."""
 import time
 
 from graph_util import fresh_domain_id
+from lfd_nodes.nodes.sim import UNNAMED
 from lfd_nodes.launch import Graph, NodeSpec
 
 
@@ -41,8 +42,11 @@ def test_a_second_rig_in_one_domain_is_refused_and_both_name_it(tmp_path):
         else:
             # discovery was slower than its start (seen once in a suite run under load): the
             # run-time check names the other rig and the episode is marked non-deterministic
-            assert f"episode 0: another rig in ROS_DOMAIN_ID {domain} (/sim publishes /clock too)" in log_b, log_b
+            # (discovery may know the endpoint before the node's name: CI saw it once)
+            assert any(f"episode 0: another rig in ROS_DOMAIN_ID {domain} ({who} publishes /clock too)" in log_b
+                       for who in ("/sim", UNNAMED)), log_b
             assert "NON-DETERMINISTIC" in log_b, log_b
-        assert _wait_for_text(log_a, f"another rig in ROS_DOMAIN_ID {domain} (/other/sim publishes /clock too)", 10), \
-            log_a.read_text(errors="replace")
+        assert (_wait_for_text(log_a, f"another rig in ROS_DOMAIN_ID {domain} (/other/sim publishes /clock too)", 10)
+                or f"another rig in ROS_DOMAIN_ID {domain} ({UNNAMED} publishes /clock too)" in log_a.read_text(
+                    errors="replace")), log_a.read_text(errors="replace")
         assert a.alive("sim"), "the running rig must keep running"

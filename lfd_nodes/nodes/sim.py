@@ -521,7 +521,8 @@ class SimNode(Node):
         own = f"{self.get_namespace().rstrip('/')}/{self.get_name()}"
         if own in names:
             names.remove(own)
-        return names
+        # discovery can know the endpoint before the node's name (seen in a suite run under load)
+        return [UNNAMED if "_NODE_NAME_UNKNOWN_" in n else n for n in names]
 
     def _commanded_inputs(self):
         """The inputs ``wait_for_commands`` waits for: those of ``lockstep_inputs``,
@@ -717,6 +718,9 @@ class SimNode(Node):
                     f"(> command_timeout_s {self.cfg.command_timeout_s}); applying its safe value")
                 inp.apply(inp.hold())
                 inp.latest_stamp = None
+
+
+UNNAMED = "a node discovery has not named yet"
 
 
 def _publish(names) -> str:
