@@ -17,7 +17,8 @@ import pytest
 from graph_util import fresh_domain_id
 from lfd_nodes.bag.reader import open_bag, read_joint_states, read_wrench
 
-DURATION_S = {"ball_in_box": 2.0, "table_assembly": 2.0}
+DURATION_S = 2.0
+N_TICKS = 2000
 IC = {"ball_in_box": [None, None], "table_assembly": [{"leg": 1}, {"leg": 2}]}
 STREAMS = {"ball_in_box": ["ft_sensor/compensated"],
            "table_assembly": ["partner/wrench", "teacher/wrench", "ft_sensor/compensated"]}
@@ -38,7 +39,7 @@ def _record(rig, out, ics, first_index):
         from lfd_nodes.jobs.ball_in_box import ensure_calibration
     ensure_calibration()
     kw = {"initial_conditions": ics} if any(ic is not None for ic in ics) else {}
-    s = record(rig, out, episodes=len(ics), seed=11, pacing="lockstep", duration_s=DURATION_S[rig],
+    s = record(rig, out, episodes=len(ics), seed=11, pacing="lockstep", duration_s=DURATION_S,
                splits=["train"] * len(ics), extra_sim=extra_sim, extra_teacher=extra_teacher, **kw)
     assert not s["problems"] and s["losses"] == 0, s
     return s
@@ -53,11 +54,10 @@ def test_an_episode_does_not_depend_on_the_episodes_before_it(tmp_path, rig):
     _record(rig, tmp_path / "run", IC[rig], 0)
     _record(rig, tmp_path / "alone", IC[rig][1:], 1)
     a, b = open_bag(tmp_path / "run" / "demo_001.mcap"), open_bag(tmp_path / "alone" / "demo_001.mcap")
-    n = int(round(DURATION_S[rig] / 0.001))
     for stream in STREAMS[rig]:
         ta, wa, fa = read_wrench(a, _topic(a, stream))
         tb, wb, fb = read_wrench(b, _topic(b, stream))
-        assert len(wa) == len(wb) == n, (stream, len(wa), len(wb))
+        assert len(wa) == len(wb) == N_TICKS, (stream, len(wa), len(wb))
         assert ta[0] > tb[0]                      # the second episode of a run starts later
         assert np.array_equal(ta - ta[0], tb - tb[0])
         diff = np.abs(wa - wb).max(axis=1)
@@ -67,7 +67,7 @@ def test_an_episode_does_not_depend_on_the_episodes_before_it(tmp_path, rig):
     for stream in JOINT_STREAMS[rig]:
         _, _, qa, va, _ = read_joint_states(a, _topic(a, stream))
         _, _, qb, vb, _ = read_joint_states(b, _topic(b, stream))
-        assert len(qa) == len(qb) == n, (stream, len(qa), len(qb))
+        assert len(qa) == len(qb) == N_TICKS, (stream, len(qa), len(qb))
         assert np.array_equal(qa, qb, equal_nan=True) and np.array_equal(va, vb, equal_nan=True), \
             f"{stream} differs from the episode alone"
 
@@ -77,9 +77,6 @@ def test_a_trial_does_not_depend_on_the_trials_before_it(tmp_path):
     leg's mocap frame (30 Hz). Until session 18 the mocap publisher was made at the first frame,
     so in a run's first trial the controller got that frame a few ticks late (the trial alone
     differed from the same trial run second, from tick 33 on)."""
-    import sys
-
-    sys.path.insert(0, os.path.dirname(__file__))
     from table_synthetic import dataset
 
     from lfd_nodes.jobs.learn_table import fit_impedance_model
@@ -95,13 +92,13 @@ def test_a_trial_does_not_depend_on_the_trials_before_it(tmp_path):
     for name, first in (("run", 0), ("alone", 1)):
         os.environ["ROS_DOMAIN_ID"] = str(fresh_domain_id())
         s = run_reproduction(tmp_path / name, path, ics[first:], extras[first:], seed=5,
-                             cap_s=DURATION_S["table_assembly"], first_index=first, leg_gate=1.0)
+                             cap_s=DURATION_S, first_index=first, leg_gate=1.0)
         assert not s["problems"] and s["losses"] == 0, s
     a, b = open_bag(tmp_path / "run" / "trial_001.mcap"), open_bag(tmp_path / "alone" / "trial_001.mcap")
     for stream in ("robot/wrench_command", "partner/wrench", "ft_sensor/compensated"):
         _, wa, _ = read_wrench(a, _topic(a, stream))
         _, wb, _ = read_wrench(b, _topic(b, stream))
-        assert len(wa) == len(wb) == 2000, (stream, len(wa), len(wb))
+        assert len(wa) == len(wb) == N_TICKS, (stream, len(wa), len(wb))
         diff = np.abs(wa - wb).max(axis=1)
         assert not diff.any(), (f"{stream}: trial 1 differs from the same trial alone from tick "
                                 f"{int(np.argmax(diff > 0))} on (max {diff.max():.3g})")
