@@ -1,4 +1,6 @@
-"""The node loop's pure pieces: exact-stamp matching and the security check."""
+"""The node loop: exact-stamp matching, the security check, and the order it dispatches in."""
+import time
+
 import pytest
 
 from lfd_nodes.episode import EpisodeError, EpisodeNotice
@@ -204,3 +206,67 @@ def test_answer_waits_count_every_reader_of_each_teacher_output():
     assert w["ft_filter"] == {"wait_for_subscribers": 1}
     # a trial that records only the commands
     assert waits("ball_in_box", ["robot/joint_command"])["haptic"] == {"robot/joint_command": 2}
+
+
+def test_a_notice_arriving_while_data_is_taken_runs_before_that_data():
+    """The wait returns for data alone; while that queue is taken, a start notice arrives and
+    after it (the sim waits for the notice's acknowledgement) the episode's first sample. The
+    notice must run before both samples: on the old loop the first sample of the episode ran
+    first (CI, session 19: the filter's reset then dropped a half-paired first tick)."""
+    import os
+
+    import rclpy
+    from rclpy.duration import Duration
+    from rclpy.node import Node
+    from std_msgs.msg import String
+
+    from graph_util import fresh_domain_id
+    from lfd_nodes.episode import EPISODE_TOPIC
+    from lfd_nodes.nodes import qos
+    from lfd_nodes.nodes.runtime import NodeLoop
+
+    os.environ["ROS_DOMAIN_ID"] = str(fresh_domain_id())
+    context = rclpy.Context()
+    rclpy.init(args=[], context=context)
+    try:
+        sender = Node("sender", context=context)
+        receiver = Node("receiver", context=context)
+        pub_episode = sender.create_publisher(String, EPISODE_TOPIC, qos.EVENTS)
+        pub_data = sender.create_publisher(String, "data", qos.STREAM)
+        loop = NodeLoop(receiver, reads_clock=False)
+        order = []
+        loop.follow_episodes(lambda notice: order.append(f"start {notice.index}"))
+        loop.subscribe(String, "data", qos.STREAM, lambda m: order.append(m.data))
+        deadline = time.monotonic() + 10.0
+        while (pub_episode.get_subscription_count() < 1 or pub_data.get_subscription_count() < 1) \
+                and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert pub_data.get_subscription_count() == 1, "the receiver never matched"
+
+        def send(pub, text):
+            pub.publish(String(data=text))
+            assert pub.wait_for_all_acked(Duration(seconds=5.0))
+
+        send(pub_data, "last sample of episode 0")
+        notice = EpisodeNotice(event="start", index=1, rig="arm", seed=1, stamp_ns=5)
+        build = loop._build_wait_set
+
+        class ArrivingAfterTheWait:
+            def __init__(self, ws):
+                self.ws = ws
+
+            def wait(self, timeout_ns):
+                self.ws.wait(timeout_ns)
+                send(pub_episode, notice.to_json())     # what the sim does at a boundary:
+                send(pub_data, "first sample of episode 1")   # the notice, its ack, then data
+
+            def __getattr__(self, name):
+                return getattr(self.ws, name)
+
+        loop._build_wait_set = lambda subs, guards: ArrivingAfterTheWait(build(subs, guards))
+        handled = loop.spin_once(5.0)
+        assert order == ["start 1", "last sample of episode 0", "first sample of episode 1"], order
+        assert handled == 3
+    finally:
+        loop.destroy()
+        rclpy.try_shutdown(context=context)

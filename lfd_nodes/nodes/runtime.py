@@ -15,9 +15,10 @@ It also provides
   node's ROS clock, which follows ``/clock`` when ``use_sim_time`` is set;
 - per-subscription counters of messages and callback time
   (:meth:`NodeLoop.stats`), so per-message work stays visible;
-- priorities: control topics (the episode protocol) are dispatched before
-  data topics that became ready in the same wait, so a reset announced
-  before tick k is applied before tick k is answered;
+- priorities: control topics (priority 0: the episode protocol) are
+  dispatched before every data message taken in the same wake, so a reset
+  announced before tick k is applied before tick k is answered (see
+  :meth:`NodeLoop._dispatch`);
 - :func:`run_node`, the Jazzy ``main()`` pattern (STYLE.md) in one place;
 - :class:`ExactStampSync`, the lockstep rule "answer a tick only when all
   inputs with that stamp are in" (DESIGN.md §3).
@@ -260,14 +261,12 @@ class NodeLoop:
         if not self._context.ok():
             raise ExternalShutdownException()
         ready_subs = set(ws.get_ready_entities("subscription"))
-        handled = 0
-        for sub in lazy:
-            handled += self._drain(sub)
+        order = list(lazy)
         if ready_subs:
             ready = [s for s in subs if s.handle.pointer in ready_subs]
             ready.sort(key=lambda s: self._priority.get(s.handle.pointer, 10))
-            for sub in ready:
-                handled += self._drain(sub)
+            order += ready
+        handled = self._dispatch(order)
         now = time.monotonic()
         if now >= self._next_service_poll:
             self._next_service_poll = now + SERVICE_POLL_S
@@ -288,9 +287,7 @@ class NodeLoop:
         if not self._context.ok():
             raise ExternalShutdownException()
         subs = sorted(self.node.subscriptions, key=lambda s: self._priority.get(s.handle.pointer, 10))
-        handled = 0
-        for sub in subs:
-            handled += self._drain(sub)
+        handled = self._dispatch(subs)
         now = time.monotonic()
         if now >= self._next_service_poll:
             self._next_service_poll = now + SERVICE_POLL_S
@@ -299,29 +296,67 @@ class NodeLoop:
             self._fire_timers()
         return handled
 
-    def _drain(self, sub) -> int:
-        """Take every queued message of ``sub`` and run its callback on each."""
-        stats = self._stats.get(sub.handle.pointer)
+    def _dispatch(self, subs) -> int:
+        """Take every queued message of ``subs`` (in that order), then run the callbacks.
+
+        Control subscriptions (priority 0: the episode protocol) run as they are taken. Data
+        messages are taken first, then every control subscription of the node is drained
+        once more, then the data callbacks run in the order taken. Why: the wait may have
+        returned for data alone, and a notice with the first samples after it may arrive
+        while those queues are being taken (a take empties a queue, newer samples too). The
+        sim publishes nothing after a notice until every reader has acknowledged it
+        (``sim._announce``), so any sample taken here that the notice precedes was published
+        after the notice was in this node's reader: the second drain finds it. Without it,
+        a node lagging behind the sim took an episode's first sample before its start notice
+        (CI, session 19: the filter's reset then dropped a half-paired first tick, and the
+        episode's compensated stream lost it and began from another filter state).
+        """
+        handled = 0
+        batch = []
+        for sub in subs:
+            if self._priority.get(sub.handle.pointer, 10) == 0:
+                handled += self._run(sub, self._take_all(sub))
+            else:
+                taken = self._take_all(sub)
+                if taken:
+                    batch.append((sub, taken))
+        if batch:
+            for sub in self._control_subs():
+                handled += self._run(sub, self._take_all(sub))
+            for sub, taken in batch:
+                handled += self._run(sub, taken)
+        return handled
+
+    def _control_subs(self):
+        return [s for s in self.node.subscriptions if self._priority.get(s.handle.pointer, 10) == 0]
+
+    def _take_all(self, sub) -> list:
         take = sub.handle.take_message
-        callback = sub.callback
-        with_info = sub._callback_type is Subscription.CallbackType.WithMessageInfo
         trace = _TRACE
-        n = 0
-        while True:
-            taken = take(sub.msg_type, sub.raw)
-            if taken is None:
-                return n
+        out = []
+        while (taken := take(sub.msg_type, sub.raw)) is not None:
             if trace is not None:
                 trace.append((time.time_ns(), sub.topic_name, taken[1].get("source_timestamp", 0)))
+            out.append(taken)
+        return out
+
+    def _run(self, sub, taken) -> int:
+        """Run ``sub``'s callback on each taken ``(message, info)``, counting its time."""
+        if not taken:
+            return 0
+        stats = self._stats.get(sub.handle.pointer)
+        callback = sub.callback
+        with_info = sub._callback_type is Subscription.CallbackType.WithMessageInfo
+        for msg, info in taken:
             t0 = time.perf_counter()
             if with_info:
-                callback(taken[0], taken[1])
+                callback(msg, info)
             else:
-                callback(taken[0])
+                callback(msg)
             if stats is not None:
                 stats.messages += 1
                 stats.busy_s += time.perf_counter() - t0
-            n += 1
+        return len(taken)
 
     @staticmethod
     def _serve(srv) -> int:
