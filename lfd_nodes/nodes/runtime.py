@@ -138,7 +138,8 @@ class NodeLoop:
     def follow_episodes(self, on_start, on_end=None):
         """Subscribe to the episode protocol (:mod:`lfd_nodes.episode`):
         ``on_start(notice)`` / ``on_end(notice)`` get parsed notices, before any
-        data topic ready in the same wait; a bad notice is logged and ignored."""
+        data message taken in the same wake (:meth:`_dispatch`); a bad notice is
+        logged and ignored."""
         from std_msgs.msg import String
 
         from lfd_nodes.episode import EPISODE_TOPIC, EpisodeError, EpisodeNotice
