@@ -483,8 +483,8 @@ class ExactStampSync:
     def reset(self, start_ns: int | None = None) -> None:
         """Forget every pending tick. With ``start_ns`` (an episode's start stamp) a sample
         stamped before it is dropped as :attr:`stale` from now on: a late sample of the
-        previous episode taken after the start notice (the notice is dispatched first
-        in a wait) must not enter the new episode's state."""
+        previous episode taken after the start notice (the notice runs before the data
+        taken in the same wake: NodeLoop._dispatch) must not enter the new episode's state."""
         self._pending.clear()
         self._newest = [-1] * self.n_inputs
         self._last_done = -1 if start_ns is None else int(start_ns) - 1
