@@ -54,6 +54,9 @@ def test_an_episode_does_not_depend_on_the_episodes_before_it(tmp_path, rig):
     _record(rig, tmp_path / "run", IC[rig], 0)
     _record(rig, tmp_path / "alone", IC[rig][1:], 1)
     a, b = open_bag(tmp_path / "run" / "demo_001.mcap"), open_bag(tmp_path / "alone" / "demo_001.mcap")
+    first = open_bag(tmp_path / "run" / "demo_000.mcap")
+    for stream in STREAMS[rig]:   # the first episode is whole too (the filter finishes it)
+        assert len(read_wrench(first, _topic(first, stream))[0]) == N_TICKS, stream
     for stream in STREAMS[rig]:
         ta, wa, fa = read_wrench(a, _topic(a, stream))
         tb, wb, fb = read_wrench(b, _topic(b, stream))

@@ -43,6 +43,35 @@ def test_exact_stamp_sync_reset_at_an_episode_start_drops_the_previous_episodes_
     assert out == [200, 5]
 
 
+def test_exact_stamp_sync_start_episode_finishes_the_previous_episode_then_resets():
+    # The filter in a table-assembly demonstration: the sim does not wait for it, and the start
+    # notice comes while the previous episode's last ticks are still queued (s18's demo_000 lost
+    # its last 68 compensated samples to the dropping reset above).
+    events = []
+    sync = ExactStampSync(2, lambda t, m: events.append(t))
+    sync.add(0, 100, "a")
+    sync.start_episode(200, lambda: events.append("reset"))
+    sync.add(1, 100, "late b")     # the previous episode's: answered, with its state
+    sync.add(0, 199, "late a")
+    sync.add(0, 200, "a")          # the new episode's first samples, raw ahead of joints
+    sync.add(1, 199, "late b")
+    assert events == [100, 199]
+    sync.add(1, 200, "b")
+    assert events == [100, 199, "reset", 200] and sync.stale == 0 and sync.incomplete == 0
+    # a lost last tick of the previous episode is given up before the reset, not after it
+    sync.add(0, 300, "a")
+    sync.start_episode(301, lambda: events.append("reset 2"))
+    sync.add(0, 301, "a")
+    sync.add(1, 301, "b")          # slot 1 never had 300: given up, then the reset, then 301
+    assert events[-2:] == ["reset 2", 301] and sync.incomplete == 1
+    # a start at or before what was answered (a new run from T0): reset at once
+    sync.start_episode(50, lambda: events.append("new run"))
+    assert events[-1] == "new run"
+    sync.add(0, 50, "a")
+    sync.add(1, 50, "b")
+    assert events[-1] == 50 and sync.stale == 0
+
+
 def test_exact_stamp_sync_optional_slot_and_lost_input():
     out = []
     every_10 = lambda slot, t: slot != 2 or t % 10 == 0  # noqa: E731

@@ -81,8 +81,14 @@ class FTFilterNode(Node):
         self._last_log = 0.0
 
     def on_episode_start(self, notice):
+        # Not sync.reset: the sim does not wait for this node's output unless someone in the
+        # loop feels it, so the previous episode may still be in its queues; its ticks are
+        # finished with its own filter state, and the state is reset at the new episode's
+        # first tick (ExactStampSync.start_episode).
+        self.sync.start_episode(notice.stamp_ns, self._reset_state)
+
+    def _reset_state(self):
         self.core.reset()
-        self.sync.reset(notice.stamp_ns)   # a late sample of the previous episode is dropped
         self._last = np.zeros(6)
 
     def _joint_vectors(self, js):

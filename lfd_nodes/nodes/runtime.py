@@ -428,6 +428,7 @@ class ExactStampSync:
         self._pending: dict[int, list] = {}
         self._newest = [-1] * n_inputs
         self._last_done = -1
+        self._boundary = None   # (start_ns, on_start) of start_episode, until its first tick
         self.incomplete = 0
         self.stale = 0
 
@@ -474,11 +475,36 @@ class ExactStampSync:
                 return
             del self._pending[oldest]
             self._last_done = oldest
+            self._cross_boundary(oldest)
             if waiting_required or any(self._needed(i, oldest) and i not in self.optional
                                        for i in lost):
                 self.incomplete += 1   # a required input of this tick is lost
                 continue
             self.handler(oldest, entry)
+
+    def _cross_boundary(self, stamp_ns: int) -> None:
+        if self._boundary is not None and stamp_ns >= self._boundary[0]:
+            on_start = self._boundary[1]
+            self._boundary = None
+            on_start()
+
+    def start_episode(self, start_ns: int, on_start) -> None:
+        """An episode starts at ``start_ns``: ``on_start()`` (the node's state reset) runs just
+        before the first tick stamped at or after it is answered or given up; the previous
+        episode's ticks still pending or arriving late are answered first, with its state.
+
+        For a node the sim does not wait for (the filter in a table-assembly demonstration:
+        nobody in the loop feels the compensated wrench), which may still be finishing the
+        previous episode when the notice comes: :meth:`reset` drops that episode's late
+        ticks (measured: ``data/table_assembly/s18/demo_000.mcap`` lost its last 68
+        compensated samples). Sim time only moves on across episodes; a start at or before a
+        tick already answered (a new run) resets at once, as :meth:`reset` does."""
+        start_ns = int(start_ns)
+        if start_ns <= self._last_done:
+            self.reset(start_ns)
+            on_start()
+            return
+        self._boundary = (start_ns, on_start)
 
     def reset(self, start_ns: int | None = None) -> None:
         """Forget every pending tick. With ``start_ns`` (an episode's start stamp) a sample
@@ -487,6 +513,7 @@ class ExactStampSync:
         taken in the same wake: NodeLoop._dispatch) must not enter the new episode's state."""
         self._pending.clear()
         self._newest = [-1] * self.n_inputs
+        self._boundary = None
         self._last_done = -1 if start_ns is None else int(start_ns) - 1
 
     def answer_oldest_without(self, slots) -> bool:
@@ -502,6 +529,7 @@ class ExactStampSync:
             return False
         del self._pending[oldest]
         self._last_done = oldest
+        self._cross_boundary(oldest)
         self.incomplete += 1
         self.handler(oldest, entry)
         self._drain()
