@@ -78,3 +78,14 @@ def test_graph_stops_every_process(tmp_path):
     for pid in pids:
         with pytest.raises(ProcessLookupError):
             os.kill(pid, 0)
+
+
+def test_a_raw_tick_without_its_compensated_wrench_counts_as_lost():
+    """The sim does not count the filter's output, so the recorder's losses cannot see a
+    compensated wrench the filter never sent; the job's summary counts it from the bag."""
+    from lfd_nodes.jobs.record import unanswered_ticks
+
+    assert unanswered_ticks({"/ft_sensor/raw": 4000, "/ft_sensor/compensated": 3960, "/joint_states": 4000}) == 40
+    assert unanswered_ticks({"/ft_sensor/raw": 4000, "/ft_sensor/compensated": 4000}) == 0
+    assert unanswered_ticks({"/ft_sensor/raw": 4000}) == 0          # compensated not recorded
+    assert unanswered_ticks({"/ns/ft_sensor/raw": 10, "/ns/ft_sensor/compensated": 7}) == 3

@@ -214,6 +214,17 @@ def run_episodes(rig: str, nodes, sim: NodeSpec, *, log_dir: Path, timeout_s: fl
     return monitor
 
 
+def unanswered_ticks(counts: dict) -> int:
+    """Raw sensor ticks of a bag without their compensated wrench: the filter answers every
+    ``ft_sensor/raw`` tick once (``nodes/ft_filter.py``), but the sim does not count its output,
+    so neither the recorder's losses nor the sequence gaps see one it never sent (session 19:
+    ``data/table_assembly/s18/demo_000.mcap`` lacked 68 with "0 lost" reported)."""
+    def count(suffix):
+        return next((n for t, n in counts.items() if t.endswith(suffix)), None)
+    raw, compensated = count(topics.FT_RAW), count(topics.FT_COMPENSATED)
+    return max(0, raw - compensated) if raw is not None and compensated is not None else 0
+
+
 def summarize(out: Path, monitor: EpisodeMonitor, wall_s: float, pacing: str) -> dict:
     from lfd_nodes.bag.reader import open_bag
 
@@ -225,6 +236,7 @@ def summarize(out: Path, monitor: EpisodeMonitor, wall_s: float, pacing: str) ->
         counts = {t: info.count for t, info in bag.topics.items()}
         lost = json.loads(meta.get("losses", "{}")) if meta else {}
         n_lost = sum(lost.get("unrecorded", {}).values()) + sum(lost.get("sequence_gaps", {}).values())
+        n_lost += unanswered_ticks(counts)
         messages += sum(counts.values())
         losses += n_lost
         demos.append({"bag": path.name, "messages": sum(counts.values()), "lost": n_lost,
