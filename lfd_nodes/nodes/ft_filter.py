@@ -5,7 +5,8 @@ both (exact-stamp matching, DESIGN.md §3) publishes ``ft_sensor/compensated``
 with the same stamp, in base-aligned axes with moments about the sensor
 origin (frame ``ft_sensor_base_aligned``, DESIGN.md §2). The work is
 :class:`lfd_nodes.signal.ft_filter_core.FTFilterCore`; this node converts
-messages and follows the episode protocol (reset at each ``start``).
+messages and follows the episode protocol (reset at each ``start``, from its first
+tick: the previous episode's late ticks are finished first).
 
 Bad input (non-finite values, a wrench not in ``ft_sensor``, missing joints)
 is rejected with a logged reason and never reaches the filter's state; the
