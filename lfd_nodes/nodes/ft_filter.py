@@ -66,13 +66,9 @@ class FTFilterNode(Node):
         self.pub = self.create_publisher(WrenchStamped, topics.FT_COMPENSATED, qos.STREAM)
         self.sync = ExactStampSync(2, self.on_pair)
         self.loop.follow_episodes(self.on_episode_start)
-        # Raw subscriptions and a refilled output payload (lfd_nodes.bag.cdr_fast):
+        # Raw subscriptions (made in run) and a refilled output payload (lfd_nodes.bag.cdr_fast):
         # rclpy's message conversions were the larger part of this node's work.
         self._js_view = JointStateView()
-        self.loop.subscribe(WrenchStamped, topics.FT_RAW, qos.STREAM,
-                            self.sync.raw_input(0, wrench_view, self._undecodable), raw=True)
-        self.loop.subscribe(JointState, topics.JOINT_STATES, qos.STREAM,
-                            self.sync.raw_input(1, self._js_view.read, self._undecodable), raw=True)
         out = WrenchStamped()
         out.header.frame_id = topics.FRAME_FT_BASE_ALIGNED
         proto = serialize_message(out)
@@ -130,7 +126,17 @@ class FTFilterNode(Node):
         self.pub.publish(self._out.fill(stamp_ns, wrench=[float(c) for c in self._last]))
 
     def run(self):
+        # The inputs are subscribed once the output is matched, not before: a reader's history
+        # holds qos.STREAM_DEPTH samples, and where the sim does not wait for this node (a
+        # table-assembly demonstration) it ran more than that ahead while the recorder's match
+        # took a second (session 19, with a filter slowed on purpose: a first demonstration
+        # lacked its first 1 006 compensated samples). The jobs' sims wait for this node's
+        # ft_sensor/raw subscription (wait_for_topics), so they start once it is ready.
         wait_for_matched_subscribers(self.pub, self.wait_for_subscribers, self.get_logger())
+        self.loop.subscribe(WrenchStamped, topics.FT_RAW, qos.STREAM,
+                            self.sync.raw_input(0, wrench_view, self._undecodable), raw=True)
+        self.loop.subscribe(JointState, topics.JOINT_STATES, qos.STREAM,
+                            self.sync.raw_input(1, self._js_view.read, self._undecodable), raw=True)
         spin_reporting_stalls(self.loop, self.sync, [topics.FT_RAW, topics.JOINT_STATES])
 
 
