@@ -105,6 +105,7 @@ class NodeLoop:
         self._sigint_gc = _SigintGuard(self._context)
         self._wake_gc = node.create_guard_condition(lambda: None)
         self._priority: dict[int, int] = {}
+        self._control = []             # priority-0 subscriptions (NodeLoop._dispatch)
         self._stats: dict[int, _SubStats] = {}
         self._timers: list[_SimTimer] = []
         self._wait_set = None
@@ -130,6 +131,8 @@ class NodeLoop:
         """
         sub = self.node.create_subscription(msg_type, topic, callback, qos, raw=raw)
         self._priority[sub.handle.pointer] = priority
+        if priority == 0:
+            self._control.append(sub)
         self._stats[sub.handle.pointer] = _SubStats(topic=sub.topic_name)
         if not wake:
             self._lazy.add(sub.handle.pointer)
@@ -322,14 +325,11 @@ class NodeLoop:
                 if taken:
                     batch.append((sub, taken))
         if batch:
-            for sub in self._control_subs():
+            for sub in self._control:
                 handled += self._run(sub, self._take_all(sub))
             for sub, taken in batch:
                 handled += self._run(sub, taken)
         return handled
-
-    def _control_subs(self):
-        return [s for s in self.node.subscriptions if self._priority.get(s.handle.pointer, 10) == 0]
 
     def _take_all(self, sub) -> list:
         take = sub.handle.take_message
