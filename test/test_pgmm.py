@@ -226,3 +226,23 @@ def test_a_model_file_with_a_broken_covariance_or_weights_is_refused(tmp_path):
     bad.weights_ = np.array([0.9, 0.9])
     with pytest.raises(ModelFileError, match="sum to 1"):
         load_model(save_model(tmp_path / "w.npz", bad))
+
+
+def test_a_per_feature_covariance_floor_reaches_each_feature_and_survives_a_model_file(tmp_path):
+    rng = np.random.default_rng(8)
+    X, A, b, _ = _two_frame_demos(rng, n_demos=3, n_steps=40)
+    X = X.copy()
+    X[:, 0] = 0.5                                        # a constant feature: its variance is the floor alone
+    floor = np.array([0.04, 1e-6, 1e-6, 1e-6])
+    model = ParametricGMM(n_components=2, reg_covar=floor, random_state=0).fit(X, A, b)
+    np.testing.assert_allclose(model.covars_[:, :, 0, 0], 0.04, rtol=1e-9)
+    assert model.covars_[:, :, 1, 1].min() < 1e-2       # a tight cluster keeps its own (noise 0.02 m) spread
+    loaded = load_model(save_model(tmp_path / "floor.npz", model))
+    np.testing.assert_array_equal(np.asarray(loaded.reg_covar), floor)
+    np.testing.assert_allclose(loaded.predict_proba(X, A, b), model.predict_proba(X, A, b))
+    with pytest.raises(LearningError, match="3 entries for 4 features"):
+        ParametricGMM(n_components=2, reg_covar=floor[:3]).fit(X, A, b)
+    with pytest.raises(LearningError, match="reg_covar must be"):
+        ParametricGMM(n_components=2, reg_covar=[0.1, -1.0, 0.1, 0.1]).fit(X, A, b)
+    with pytest.raises(LearningError, match="reg_covar must be"):
+        ParametricGMM(n_components=2, reg_covar=float("nan")).fit(X, A, b)

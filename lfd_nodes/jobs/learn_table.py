@@ -17,26 +17,31 @@ Table 5.1, steps 1–3, on the demonstrations recorded through the graph:
    six wrench components against the three end-effector coordinates; the
    thesis found {Tx, Ty, Fx} with K = 3 and {Tx, Ty} with φ = 0.4. Both
    are computed and reported; the model uses the threshold selection.
-3. **PGMM** (§5.1.1, §5.3.1): ``N_K = 6`` components on ``xi = [x, selected]``
-   with the robot and leg frames (``N_P = 2``), EM of Eqs. (5.2)–(5.3).
-   CHOICE (changed from the thesis's 5 after measuring it): our demonstrations
-   have two compliant behaviours, not one — the table pushed to its place
-   while the next leg still lies in the rack, then the leg carried to the
-   table while the table stands still — and the leg frame tells them apart.
-   With ``N_K = 5`` every EM restart with the best likelihood (seeds 0–5 of
-   ``data/table_assembly/ds16``) gave those two behaviours a component each
-   and merged one leg's screwing (leg 2 in the shipped model) into the
-   table-pushing component: that leg got no stiff spring (its WLS trace 76
-   N/m against 700–860 for the others) and its reproduction stayed soft
-   (trace ratio 1.66). ``N_K = 6`` = two compliant behaviours + four legs,
-   the count of the demonstration protocol's phases, as the thesis's 5 was
-   of its own; which component does what is still left to EM. Why 5 cannot
-   keep the two compliant behaviours together (session 6,
-   ``bench/diag_table_components.py`` on ``data/table_assembly/s5``): EM
-   started from them merged ends 3.1 nats per sample below the best
-   5-component fit, because while the leg is carried nothing touches the
-   table and the selected torques vary by 0.001 N·m (sensor noise averaged
-   over a learning period) against 0.33 N·m while the table is pushed.
+3. **PGMM** (§5.1.1, §5.3.1): the thesis's ``N_K = 5`` components on
+   ``xi = [x, selected]`` with the robot and leg frames (``N_P = 2``), EM of
+   Eqs. (5.2)–(5.3), best of ``n_init = 10`` k-means starts.
+   CHOICE, made after measuring (session 20, ``data/table_assembly/s20``):
+   a covariance floor on the wrench features of σ = 0.2 N·m
+   (``WRENCH_FLOOR_NM``; the position features keep 1e-5 m², 3 mm).
+   Our demonstrations have two compliant behaviours: the table pushed to its
+   place (selected torques spread 0.33 N·m) and then a third of every
+   demonstration in which nothing touches the table — the leg carried from
+   its rack, the arm still — whose torques vary by 0.001 N·m, the sensor's
+   noise averaged over a learning period. Without a floor that 300× sharper
+   cluster takes a component of its own and EM, short of one, merges a
+   leg's screwing into the pushes (every seed: leg 2 → a component of WLS
+   trace 75 N/m against 900–1060 for the other legs). A floor says a
+   wrench difference finer than σ is not a behaviour to model; swept on
+   s20 (floor variance on Ty, Tx; seeds 0 and 1, 10 starts each): 1e-3,
+   3e-3 (σ 0.03, 0.05 N·m) split the compliant phase in both; 1e-2
+   (σ 0.1) gave one compliant component and four legs with seeds 2 and 3
+   (mean log-likelihood 12.58) but not 0 and 1 (12.25, a leg merged);
+   4e-2 (σ 0.2) one compliant component and one stiff component per leg
+   with seeds 0, 1 (3 and 10 starts), 2, 3. σ = 0.2 N·m is 10 % of a
+   screwing torque (median 2 N·m) and 60 % of the pushes' spread. Until
+   session 19 the same problem was met with ``N_K = 6`` (two compliant
+   components); ``--components 6 --wrench-floor 0 --n-init 3`` still gives that model.
+   ``bench/diag_table_components.py`` measures why the floor is needed.
 4. **Stiffness** (§5.2): per component, WLS of Eq. (5.4) with the
    responsibilities as weights, then the nearest SPSD matrix (Eq. (5.5));
    and the inverse-covariance estimate of §5.3.2. The force in Eq. (5.4) is
@@ -79,7 +84,10 @@ from lfd_nodes.learning.stiffness import (estimate_stiffness, inverse_covariance
                                           split_compliant, wls_stiffness)
 
 DEFAULT_RATE_HZ = 50.0
-N_COMPONENTS = 6          # §5.3.1 has 5 (1 compliant + 4 legs); ours has 2 compliant behaviours (notes, step 3)
+N_COMPONENTS = 5          # §5.3.1: 1 compliant + 4 legs
+WRENCH_FLOOR_NM = 0.2     # σ of the covariance floor on the wrench features (notes, step 3)
+POSITION_FLOOR_M2 = 1e-5  # the position features' floor, m² (3 mm)
+N_INIT = 10               # k-means starts of EM; the best likelihood is kept
 PHI = 0.4                 # §3.4.4: the threshold of Algorithm 2
 K_SELECT = 3              # §3.4.3: Omega = {Tx, Ty, Fx}
 OUTPUT_NAMES = ("x", "y", "z")
@@ -268,10 +276,22 @@ def spring_force_of(wrench):
     return -np.asarray(wrench, dtype=float)[:, :3]
 
 
+def covariance_floor(n_selected, *, wrench_floor_nm=WRENCH_FLOOR_NM, position_floor_m2=POSITION_FLOOR_M2):
+    """The PGMM's per-feature ``reg_covar``: ``position_floor_m2`` on x, y, z (one value: the
+    leg frame rotates them), ``wrench_floor_nm²`` on each selected wrench feature (notes, step 3)."""
+    if not (np.isfinite(wrench_floor_nm) and wrench_floor_nm >= 0):
+        raise LearningError(f"the wrench floor must be a finite σ >= 0 N·m, got {wrench_floor_nm}")
+    return np.array([position_floor_m2] * 3 + [max(wrench_floor_nm ** 2, position_floor_m2)] * n_selected)
+
+
 def fit_impedance_model(data: TableDataset, *, selected, frames, n_components=N_COMPONENTS,
-                        seed=0, n_init=3, reg_covar=1e-5, max_iter=200):
-    """PGMM + both stiffness estimates on ``data``; returns ``(ImpedanceModel, facts dict)``."""
+                        seed=0, n_init=N_INIT, reg_covar=None, wrench_floor_nm=WRENCH_FLOOR_NM, max_iter=200):
+    """PGMM + both stiffness estimates on ``data``; returns ``(ImpedanceModel, facts dict)``.
+
+    ``reg_covar`` (float or (D,)) overrides the floor of :func:`covariance_floor`."""
     X = model_columns(data.x, data.wrench, selected)
+    if reg_covar is None:
+        reg_covar = covariance_floor(len(selected), wrench_floor_nm=wrench_floor_nm)
     pgmm = ParametricGMM(n_components=n_components, reg_covar=reg_covar, max_iter=max_iter,
                          n_init=n_init, random_state=seed)
     A, b = _frames(frames, X.shape[1], data.leg)
@@ -297,6 +317,7 @@ def fit_impedance_model(data: TableDataset, *, selected, frames, n_components=N_
         "features": ["x", "y", "z"] + [WRENCH_NAMES[i] for i in selected], "frames": list(frames),
         "lower_bound": float(pgmm.lower_bound_), "converged": bool(pgmm.converged_),
         "n_iter": int(pgmm.n_iter_), "warnings": [str(w.message) for w in caught],
+        "reg_covar": np.asarray(reg_covar, dtype=float).tolist(), "n_init": int(n_init),
         "weights": [float(v) for v in pgmm.weights_],
         "compliant_component": compliant, "compliant_components": compliant_set,
         "stiff_components": stiff,
@@ -327,8 +348,8 @@ def _git_sha():
 
 
 def learn_table(dataset_folder, out_dir, *, rate_hz=DEFAULT_RATE_HZ, n_components=N_COMPONENTS,
-                phi=PHI, seed=0, n_init=3, variants=tuple(VARIANTS), fk=None, data=None,
-                progress=print) -> dict:
+                phi=PHI, seed=0, n_init=N_INIT, wrench_floor_nm=WRENCH_FLOOR_NM, variants=tuple(VARIANTS),
+                fk=None, data=None, progress=print) -> dict:
     """Learn every model of ``variants`` from ``dataset_folder`` into ``out_dir``; the summary dict.
 
     Writes ``<variant>.npz`` (ImpedanceModel) and ``learn_summary.json``.
@@ -340,18 +361,20 @@ def learn_table(dataset_folder, out_dir, *, rate_hz=DEFAULT_RATE_HZ, n_component
     sel = select_features(data.wrench, data.x, phi=phi)
     progress(f"  MI selection: phi={phi} -> {sel['threshold_names']}; K=3 -> {sel['k3_names']}")
     summary = {"dataset": str(dataset_folder), "rate_hz": rate_hz, "n_components": n_components,
+               "wrench_floor_nm": wrench_floor_nm, "n_init": n_init,
                "selection": sel, "models": {}}
     for name in variants:
         frames, with_wrench = VARIANTS[name]
         selected = sel["threshold"] if with_wrench else []
         model, facts = fit_impedance_model(data, selected=selected, frames=frames,
-                                           n_components=n_components, seed=seed, n_init=n_init)
+                                           n_components=n_components, seed=seed, n_init=n_init,
+                                           wrench_floor_nm=wrench_floor_nm)
         path = out_dir / f"{name}.npz"
         save_model(path, model, header_extra={
             "rig": "table_assembly", "variant": name, "learning_rate_hz": rate_hz,
             "features": facts["features"], "frames": list(frames),
             "force_sign": "spring force = -compensated force (the robot's force on the table)",
-            "training": {k: facts[k] for k in ("n_samples", "n_demos", "lower_bound", "converged",
+            "training": {k: facts[k] for k in ("n_samples", "n_demos", "lower_bound", "converged", "reg_covar", "n_init",
                                                "compliant_component", "compliant_components", "trace_ratio_wls",
                                                "trace_ratio_inv")},
             "provenance": {"bags": [Path(b).name for b in data.bags], "sha256": list(data.sha256),
@@ -375,11 +398,15 @@ def main(argv=None) -> int:
     ap.add_argument("--out", required=True, type=Path)
     ap.add_argument("--rate", type=float, default=DEFAULT_RATE_HZ)
     ap.add_argument("--components", type=int, default=N_COMPONENTS)
+    ap.add_argument("--wrench-floor", type=float, default=WRENCH_FLOOR_NM,
+                    help="σ (N·m) of the covariance floor on the wrench features (0.2; 0 = the position floor)")
+    ap.add_argument("--n-init", type=int, default=N_INIT)
     ap.add_argument("--phi", type=float, default=PHI)
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args(argv)
     try:
-        learn_table(a.dataset, a.out, rate_hz=a.rate, n_components=a.components, phi=a.phi, seed=a.seed)
+        learn_table(a.dataset, a.out, rate_hz=a.rate, n_components=a.components, phi=a.phi, seed=a.seed,
+                    n_init=a.n_init, wrench_floor_nm=a.wrench_floor)
     except (DatasetError, LearningError) as e:
         print(f"learn_table: {e}", file=sys.stderr)
         return 1

@@ -171,9 +171,10 @@ def weighted_gaussian_params(
     X : ndarray, shape (N, D)
     resp : ndarray, shape (N, K)
         Responsibilities / state posteriors γ.
-    reg_covar : float
-        Non-negative value added to every covariance diagonal (the covariance
-        floor that keeps a constant channel from making Σ singular).
+    reg_covar : float or ndarray of shape (D,)
+        Non-negative value(s) added to every covariance diagonal (the covariance
+        floor that keeps a constant channel from making Σ singular); a vector
+        gives each feature its own floor.
     old_means, old_covars : ndarray, shape (K, D) and (K, D, D), optional
         Parameters kept for a component whose total weight is below
         ``min_weight * N`` (a component that lost its data); without them

@@ -254,9 +254,12 @@ class ParametricGMM:
     ----------
     n_components : int, default 5
         ``N_K`` (the assembly rig of §5.3.1 uses 5).
-    reg_covar : float, default 1e-6
+    reg_covar : float or array_like of shape (D,), default 1e-6
         Added to the diagonal of every frame covariance ``Z^Sigma`` (data units
-        squared) after each M-step.
+        squared) after each M-step: one floor for every feature, or one per
+        feature (features in different units need different floors; a
+        per-feature floor must leave each rotated block isotropic to stay
+        frame-independent — the caller's duty, e.g. one value for x, y, z).
     max_iter : int, default 100
         EM iterations at most.
     tol : float, default 1e-5
@@ -303,8 +306,10 @@ class ParametricGMM:
         if int(self.n_components) < 1 or self.n_components > n:
             raise LearningError(
                 f"n_components={self.n_components} must be in [1, n_samples={n}]")
-        if self.reg_covar < 0:
-            raise LearningError(f"reg_covar must be >= 0, got {self.reg_covar}")
+        reg = np.asarray(self.reg_covar, dtype=float)
+        if reg.ndim > 1 or not np.all(np.isfinite(reg)) or np.any(reg < 0):
+            raise LearningError(f"reg_covar must be a finite float >= 0 or a (D,) vector of them, "
+                                f"got {self.reg_covar}")
         if int(self.max_iter) < 1:
             raise LearningError(f"max_iter must be >= 1, got {self.max_iter}")
         if int(self.n_init) < 1:
@@ -316,15 +321,23 @@ class ParametricGMM:
         if getattr(self, "means_", None) is None:
             raise NotFittedError("ParametricGMM is not fitted; call fit(X, A, b) first")
 
+    def _reg(self, d):
+        """The covariance floor as a float or a (D,) vector; a vector must have D entries."""
+        reg = np.asarray(self.reg_covar, dtype=float)
+        if reg.ndim == 1 and reg.shape != (d,):
+            raise LearningError(f"reg_covar has {reg.shape[0]} entries for {d} features")
+        return reg
+
     def _m_step(self, projected, resp):
         k = resp.shape[1]
         n, p, d = projected.shape
+        reg = self._reg(d)
         means = np.empty((k, p, d))
         covars = np.empty((k, p, d, d))
         old = getattr(self, "means_", None)
         for j in range(p):
             _, means[:, j], covars[:, j], _ = weighted_gaussian_params(
-                projected[:, j], resp, self.reg_covar,
+                projected[:, j], resp, reg,
                 old_means=None if old is None else self.means_[:, j],
                 old_covars=None if old is None else self.covars_[:, j])
         nk = resp.sum(axis=0)
@@ -500,7 +513,7 @@ class ParametricGMM:
     def _to_arrays(self):
         """Hyperparameters and fitted arrays for ``model_io`` (no pickles)."""
         self._check_fitted()
-        params = {"n_components": int(self.n_components), "reg_covar": float(self.reg_covar),
+        params = {"n_components": int(self.n_components), "reg_covar": np.asarray(self.reg_covar, dtype=float).tolist(),
                   "max_iter": int(self.max_iter), "tol": float(self.tol),
                   "e_step": self.e_step, "n_init": int(self.n_init), "converged": bool(self.converged_),
                   "n_iter": int(self.n_iter_), "lower_bound": float(self.lower_bound_)}
