@@ -10,6 +10,10 @@ fits (what ``learn_table --components 5`` does), and for both which of the
 6-component labels each 5-component component took over. If the merged-
 compliant solution's likelihood is far below the best one, no initialisation
 rule would make EM keep it: the data, not the init, split the compliant phase.
+It measures the case without a wrench floor (reg_covar 1e-5, as until session 20);
+make its input with ``python -m lfd_nodes.jobs.learn_table --dataset DIR --out DIR
+--components 6 --wrench-floor 0 --n-init 3``. The learner's default since then (5
+components, a 0.2 N·m floor on the wrench features) is explained in learn_table's notes, step 3.
 
     .venv/bin/python bench/diag_table_components.py models/table_assembly/s5/full.npz data/table_assembly/s5
 """

@@ -160,3 +160,16 @@ def test_unseen_scene_figure_needs_an_unseen_trial(tmp_path):
     trial = {"scenario": "assemble", "path": str(tmp_path / "trial_000.mcap")}
     assert fig_unseen_scene({"full": {"_replays": {"trial_000.mcap": (trial, {})}}}, tmp_path / "u.png") is None
     assert fig_unseen_scene({}, tmp_path / "u.png") is None
+
+
+def test_the_covariance_floor_is_per_block_and_refuses_a_bad_sigma():
+    from lfd_nodes.jobs.learn_table import POSITION_FLOOR_M2, covariance_floor
+    from lfd_nodes.learning.errors import LearningError
+
+    floor = covariance_floor(2, wrench_floor_nm=0.2)
+    np.testing.assert_allclose(floor, [POSITION_FLOOR_M2] * 3 + [0.04, 0.04])
+    np.testing.assert_allclose(covariance_floor(0), [POSITION_FLOOR_M2] * 3)      # leg_only: positions only
+    np.testing.assert_allclose(covariance_floor(2, wrench_floor_nm=0.0), [POSITION_FLOOR_M2] * 5)
+    for bad in (-0.1, float("nan")):
+        with pytest.raises(LearningError, match="wrench floor"):
+            covariance_floor(2, wrench_floor_nm=bad)
