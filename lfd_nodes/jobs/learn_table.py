@@ -31,13 +31,16 @@ Table 5.1, steps 1–3, on the demonstrations recorded through the graph:
    cluster takes a component of its own and EM, short of one, merges a
    leg's screwing into the pushes (every seed: leg 2 → a component of WLS
    trace 75 N/m against 900–1060 for the other legs). A floor says a
-   wrench difference finer than σ is not a behaviour to model; swept on
-   s20 (floor variance on Ty, Tx; seeds 0 and 1, 10 starts each): 1e-3,
-   3e-3 (σ 0.03, 0.05 N·m) split the compliant phase in both; 1e-2
-   (σ 0.1) gave one compliant component and four legs with seeds 2 and 3
-   (mean log-likelihood 12.58) but not 0 and 1 (12.25, a leg merged);
-   4e-2 (σ 0.2) one compliant component and one stiff component per leg
-   with seeds 0, 1 (3 and 10 starts), 2, 3. σ = 0.2 N·m is 10 % of a
+   wrench difference finer than σ is not a behaviour to model. Swept on
+   s20 (floor variance on Ty, Tx): 1e-3, 3e-3 (σ 0.03, 0.05 N·m) split the
+   compliant phase (seeds 0 and 1, 10 starts each); 1e-2 (σ 0.1) gave one
+   compliant component and four legs with seeds 2 and 3 (3 starts; mean
+   log-likelihood 12.58) but not with 0 and 1 (10 starts; 12.25, a leg
+   merged); 4e-2 (σ 0.2) one compliant component and one stiff component
+   per leg with seeds 0 and 1 (10 starts) and 2 and 3 (3 starts) — seed 1
+   with 3 starts stopped at a poorer optimum (10.10 against 11.64, a leg
+   merged), hence 10 starts; 3e-2 and 1e-1 with seed 0 and 3 starts gave
+   the same one-compliant split. σ = 0.2 N·m is 10 % of a
    screwing torque (median 2 N·m) and 60 % of the pushes' spread. Until
    session 19 the same problem was met with ``N_K = 6`` (two compliant
    components); ``--components 6 --wrench-floor 0 --n-init 3`` still gives that model.
