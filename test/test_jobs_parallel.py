@@ -46,8 +46,11 @@ except KeyboardInterrupt:
     raise SystemExit(130)
 """
     env = dict(os.environ, ROS_DOMAIN_ID=str(fresh_domain_id()))
-    # a fresh session, so SIGINT is not inherited as ignored from a background shell
+    # a fresh session with Ctrl-C's default action, as a terminal's foreground job has: a
+    # session alone keeps SIGINT ignored when the suite itself was started in the background
+    # (`cmd &` from a script ignores SIGINT, and exec keeps an ignored signal ignored)
     parent = subprocess.Popen([sys.executable, "-c", code], env=env, start_new_session=True,
+                              preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         end = time.monotonic() + 60
