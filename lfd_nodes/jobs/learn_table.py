@@ -288,13 +288,10 @@ def covariance_floor(n_selected, *, wrench_floor_nm=WRENCH_FLOOR_NM, position_fl
 
 
 def fit_impedance_model(data: TableDataset, *, selected, frames, n_components=N_COMPONENTS,
-                        seed=0, n_init=N_INIT, reg_covar=None, wrench_floor_nm=WRENCH_FLOOR_NM, max_iter=200):
-    """PGMM + both stiffness estimates on ``data``; returns ``(ImpedanceModel, facts dict)``.
-
-    ``reg_covar`` (float or (D,)) overrides the floor of :func:`covariance_floor`."""
+                        seed=0, n_init=N_INIT, wrench_floor_nm=WRENCH_FLOOR_NM, max_iter=200):
+    """PGMM + both stiffness estimates on ``data``; returns ``(ImpedanceModel, facts dict)``."""
     X = model_columns(data.x, data.wrench, selected)
-    if reg_covar is None:
-        reg_covar = covariance_floor(len(selected), wrench_floor_nm=wrench_floor_nm)
+    reg_covar = covariance_floor(len(selected), wrench_floor_nm=wrench_floor_nm)
     pgmm = ParametricGMM(n_components=n_components, reg_covar=reg_covar, max_iter=max_iter,
                          n_init=n_init, random_state=seed)
     A, b = _frames(frames, X.shape[1], data.leg)

@@ -302,7 +302,7 @@ class ParametricGMM:
 
     # ----------------------------------------------------------- internals
 
-    def _check_params(self, n):
+    def _check_params(self, n, d):
         if int(self.n_components) < 1 or self.n_components > n:
             raise LearningError(
                 f"n_components={self.n_components} must be in [1, n_samples={n}]")
@@ -310,6 +310,8 @@ class ParametricGMM:
         if reg.ndim > 1 or not np.all(np.isfinite(reg)) or np.any(reg < 0):
             raise LearningError(f"reg_covar must be a finite float >= 0 or a (D,) vector of them, "
                                 f"got {self.reg_covar}")
+        if reg.ndim == 1 and reg.shape != (d,):
+            raise LearningError(f"reg_covar has {reg.shape[0]} entries for {d} features")
         if int(self.max_iter) < 1:
             raise LearningError(f"max_iter must be >= 1, got {self.max_iter}")
         if int(self.n_init) < 1:
@@ -321,17 +323,10 @@ class ParametricGMM:
         if getattr(self, "means_", None) is None:
             raise NotFittedError("ParametricGMM is not fitted; call fit(X, A, b) first")
 
-    def _reg(self, d):
-        """The covariance floor as a float or a (D,) vector; a vector must have D entries."""
-        reg = np.asarray(self.reg_covar, dtype=float)
-        if reg.ndim == 1 and reg.shape != (d,):
-            raise LearningError(f"reg_covar has {reg.shape[0]} entries for {d} features")
-        return reg
-
     def _m_step(self, projected, resp):
         k = resp.shape[1]
         n, p, d = projected.shape
-        reg = self._reg(d)
+        reg = np.asarray(self.reg_covar, dtype=float)   # checked in fit (_check_params)
         means = np.empty((k, p, d))
         covars = np.empty((k, p, d, d))
         old = getattr(self, "means_", None)
@@ -389,7 +384,7 @@ class ParametricGMM:
         """
         X, A, b = _check_frames(X, A, b)
         n = X.shape[0]
-        self._check_params(n)
+        self._check_params(n, X.shape[1])
         projected = project_to_frames(X, A, b)
         k = int(self.n_components)
         stacked = projected.reshape(n, -1)
