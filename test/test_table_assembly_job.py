@@ -125,6 +125,40 @@ def test_trial_metrics_windows_and_criteria():
     assert thrown["leg_range_m"] == pytest.approx(np.linalg.norm([40.0, -3.0, 7.0]), abs=1e-3)
 
 
+def test_screw_leg_d2_reads_the_window_and_the_latest_leg_pose():
+    from lfd_nodes.eval.table_assembly import trial_metrics
+
+    class LegOnly:                       # leg-frame d² = |x - leg - offset_i|² per component
+        frames, n_components = ("robot", "leg"), 3
+        offsets = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [5.0, 5.0, 5.0]])
+
+        def leg_frame_d2(self, x, leg):
+            return (((x - leg[:, :3])[:, None, :] - self.offsets) ** 2).sum(axis=2)
+
+    n = 1000
+    t_ns = np.arange(n) * 1_000_000
+    x = np.zeros((n, 3))
+    leg = np.zeros((n // 10, 7))
+    leg[:, :3] = [0.0, 0.0, -1.0]                # far from every component (d² >= 1)...
+    leg[60:, :3] = [-0.1, 0.0, 0.0]              # ...until the leg frame at 600 ms: component 1 exactly
+    partner = np.zeros((n, 6))
+    partner[300:, 2] = -8.0
+    trial = {"path": "trial_000.mcap", "leg_index": 0, "thread": np.r_[np.full(600, -1.0), np.zeros(400)],
+             "turns": np.zeros(n), "events": [], "partner": partner, "t_ns": t_ns, "x": x,
+             "partner_frame": np.array(["leg"] * n), "leg": leg, "leg_t": t_ns[::10]}
+    levels = {"level": 450.0, "compliant": [0]}
+    m = trial_metrics(trial, {"trace": np.full(n, 100.0)}, levels, "assemble", model=LegOnly())
+    assert m["leg_d2_screwing"] == pytest.approx(0.0)            # stiff = [1, 2]: component 1 while screwed
+    # pushed over [300, 1000) ms: 300 ms at d² 1.01 (to component 1), 400 at 0 -> median 0
+    assert m["leg_d2_push"] == pytest.approx(0.0)
+    tilted = trial_metrics(dict(trial, thread=np.full(n, -1.0)), {"trace": np.full(n, 100.0)}, levels,
+                           "tilted", model=LegOnly(), screw_components=[2])
+    assert tilted["leg_d2_screwing"] is None
+    assert tilted["leg_d2_push"] == pytest.approx(((np.array([0.1, 0.0, 0.0]) - 5.0) ** 2).sum())
+    none = trial_metrics(trial, {"trace": np.full(n, 100.0)}, levels, "assemble")   # no model: no d²
+    assert none["leg_d2_screwing"] is None and none["leg_d2_push"] is None
+
+
 def test_reproduction_figure_takes_the_replays_by_bag(tmp_path):
     # evaluate() passes {bag name: (trial, replay)}; the figure once iterated the keys only
     from lfd_nodes.eval.table_assembly_report import fig_reproductions

@@ -34,6 +34,14 @@ stiff, however soft.)
   ``level`` for at least 90 % of the pushing window (and its mean is below);
 * "fails an unseen situation": not compliant there in at least one trial.
 
+What vision alone sees (a diagnostic, no target): ``leg_d2_screwing`` /
+``leg_d2_push``, the end effector's leg-frame d² to the nearest component
+EM tied to a leg's screwing (:func:`screw_leg_d2`), in the screwing and the
+pushed windows. The thesis expects a vision-only model to fail where the leg
+is "close enough to one of the screw threads but without being assembled"
+(§1.4.3); these two numbers say whether an unseen situation is that case in
+our rig, or visibly different from every screwing.
+
 Physical validity: ``leg_range_m``, the largest distance of the mocap leg
 from the base over the trial; beyond :data:`LEG_WORKSPACE_M` the trial is
 not a valid account of the task (until session 5 a free leg could spin up
@@ -211,8 +219,29 @@ def leg_pushed(trial: dict) -> np.ndarray:
     return (trial.get("partner_frame") == "leg") & (trial["partner"][:, 2] < PUSH_FZ)
 
 
-def trial_metrics(trial: dict, replay: dict, levels: dict, scenario: str) -> dict:
-    """Numbers of one trial (module notes)."""
+def screw_leg_d2(trial: dict, model, components, window, stride: int = 20):
+    """Median over ``window`` (ticks, every ``stride``-th: one per learning period at 1 kHz and
+    50 Hz) of the smallest leg-frame Mahalanobis d² from the end effector to one of
+    ``components`` (:meth:`~lfd_nodes.control.impedance_policy.ImpedanceModel.leg_frame_d2`) —
+    given the components EM tied to the legs' screwing, how far, for vision alone, the leg is
+    from being screwed. None for a model without a leg frame, no component, or no tick of the
+    window with a leg pose."""
+    if model is None or "leg" not in model.frames or not len(components) or "leg_t" not in trial:
+        return None
+    idx = np.nonzero(window)[0][::stride]
+    li = np.searchsorted(trial["leg_t"], trial["t_ns"][idx], side="right") - 1
+    idx, li = idx[li >= 0], li[li >= 0]
+    if not len(idx):
+        return None
+    d2 = model.leg_frame_d2(trial["x"][idx], trial["leg"][li])[:, list(components)]
+    return float(np.median(d2.min(axis=1)))
+
+
+def trial_metrics(trial: dict, replay: dict, levels: dict, scenario: str, model=None,
+                  screw_components=None) -> dict:
+    """Numbers of one trial (module notes). With ``model`` (one with a leg frame), also
+    ``leg_d2_screwing`` / ``leg_d2_push``: :func:`screw_leg_d2` over the screwing and the pushing
+    windows, to ``screw_components`` (default: the model's stiff components)."""
     trace = replay["trace"]
     captured = trial["thread"] >= 0
     home = any(e.get("event") == "screwed_home" for e in trial["events"])
@@ -259,12 +288,19 @@ def trial_metrics(trial: dict, replay: dict, levels: dict, scenario: str) -> dic
         out["compliant_while_pushed"] = None
     if out["leg_in_workspace"] is False:
         out["compliant_while_pushed"] = None      # not a valid trial (module notes)
+    comps = screw_components
+    if comps is None:
+        comps = [i for i in range(model.n_components) if i not in levels["compliant"]] if model is not None else []
+    out["leg_d2_screwing"] = screw_leg_d2(trial, model, comps, screwing) if screwing.any() else None
+    out["leg_d2_push"] = screw_leg_d2(trial, model, comps, pushing) if pushing.any() else None
     return out
 
 
-def evaluate_model_trials(trials_dir, model_path, progress=print, limits: PolicyLimits = PolicyLimits()) -> dict:
+def evaluate_model_trials(trials_dir, model_path, progress=print, limits: PolicyLimits = PolicyLimits(),
+                          screw_components=None) -> dict:
     """Replay and measure every trial bag of one model (the policy with ``limits``, as the trials'
-    controller ran it); returns per-trial metrics and totals."""
+    controller ran it); returns per-trial metrics and totals. ``screw_components``: see
+    :func:`trial_metrics`."""
     model = load_model(model_path)
     levels = model_levels(model)
     rows, keep = [], {}
@@ -272,7 +308,7 @@ def evaluate_model_trials(trials_dir, model_path, progress=print, limits: Policy
         trial = read_trial(path)
         scenario = trial["scenario"]
         rep = replay_trial_fast(trial, model, limits)
-        m = trial_metrics(trial, rep, levels, scenario)
+        m = trial_metrics(trial, rep, levels, scenario, model=model, screw_components=screw_components)
         rows.append(m)
         keep[path.name] = (trial, rep)
         progress(f"    {path.name}: {scenario:8s} leg {m['leg']} ratio {m['ratio']} mismatch {m['command_mismatch_n']} "
@@ -288,8 +324,16 @@ def evaluate_model_trials(trials_dir, model_path, progress=print, limits: Policy
               "stiff_before_capture": (sum(bool(r["stiff_before_capture"]) for r in assemble),
                                        sum(r["stiff_before_capture"] is not None for r in assemble)),
               "max_command_mismatch_n": max((r["command_mismatch_n"] or 0.0) for r in rows) if rows else None,
-              "legs_out_of_workspace": sum(r.get("leg_in_workspace") is False for r in rows)}
+              "legs_out_of_workspace": sum(r.get("leg_in_workspace") is False for r in rows),
+              "leg_d2_unseen_push": _span(r.get("leg_d2_push") for r in rows if r["scenario"] != "assemble"),
+              "leg_d2_screwing": _span(r.get("leg_d2_screwing") for r in assemble)}
     return {"trials": rows, "totals": totals, "_replays": keep, "_model": model}
+
+
+def _span(values):
+    """``[min, max]`` of the values that are not None, or None."""
+    v = [x for x in values if x is not None]
+    return [float(min(v)), float(max(v))] if v else None
 
 
 # ----------------------------------------------------------------------------- teacher truth

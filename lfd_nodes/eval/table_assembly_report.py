@@ -248,8 +248,10 @@ def evaluate(dataset_folder, models_dir, trials_root, results_dir, *, runs=None,
         if not tdir.is_dir():
             continue
         progress(f"  evaluating the {name} trials")
+        owners = summary["learning"].get(name, {}).get("association", {}).get("owner", {})
         per_model[name] = evaluate_model_trials(tdir, Path(models_dir) / f"{name}.npz", progress=progress,
-                                                limits=PolicyLimits(leg_gate=summary["leg_gate"]))
+                                                limits=PolicyLimits(leg_gate=summary["leg_gate"]),
+                                                screw_components=sorted(set(owners.values())) or None)
         summary["reproduction"][name] = {"totals": per_model[name]["totals"], "trials": per_model[name]["trials"]}
     figures = {"mi": fig_mi(learn["selection"], figs / "mi.png"),
                "components": fig_components(data, full, phases, legs, figs / "components.png"),
@@ -310,8 +312,16 @@ def targets(summary) -> list:
         t = summary["reproduction"].get(name, {}).get("totals", {})
         u = t.get("unseen_compliant", {})
         failed = [s for s, (k, n) in u.items() if k < n]
-        rows.append((f"{name} fails at least one unseen situation",
-                     ", ".join(f"{s}: compliant {k}/{n}" for s, (k, n) in u.items()) or "not run", bool(failed)))
+        measured = ", ".join(f"{s}: compliant {k}/{n}" for s, (k, n) in u.items()) or "not run"
+        if u:
+            measured += (f"; its assembly trials: trace ratio mean {_fmt(t.get('ratio_mean'))} "
+                         f"(min {_fmt(t.get('ratio_min'))})")
+        seen, screw = t.get("leg_d2_unseen_push"), t.get("leg_d2_screwing")
+        if seen and screw:
+            measured += (f"; leg-frame d² to the nearest component EM tied to a leg's screwing (median "
+                         f"per trial): unseen pushes "
+                         f"{seen[0]:.0f}–{seen[1]:.0f}, screwing {screw[0]:.1f}–{screw[1]:.1f}")
+        rows.append((f"{name} fails at least one unseen situation", measured, bool(failed)))
     rec = learn.get("recovery", {})
     rows.append(("trace ratio of both estimators (thesis 10.12 WLS vs 5.19 inverse covariance)",
                  f"WLS {_fmt(rec.get('trace_ratio_wls'))}, inverse covariance {_fmt(rec.get('trace_ratio_inv'))}",
@@ -362,7 +372,11 @@ def write_report(summary, path) -> Path:
           f"The controller's leg-frame gate (`lfd_nodes/control/impedance_policy.py`, module notes): "
           f"leg_gate {summary.get('leg_gate', 'n/a')} — a component acts only while the end effector lies "
           f"within d² {_fmt(summary.get('leg_gate_d2'))} of its leg-frame Gaussian; \"gated\" columns: the "
-          f"share of Eq. (5.2)'s influence removed (compliant), mean over the screwing / pushed window.", ""]
+          f"share of Eq. (5.2)'s influence removed (compliant), mean over the screwing / pushed window; "
+          f"\"screw leg-frame d²\": the median, over the screwing window (assembly) or the pushed window "
+          f"(unseen situations), of the end effector's smallest leg-frame d² to a component EM tied to a "
+          f"leg's screwing (the learning section's \"per leg while screwing\") — how far, for vision alone, "
+          f"the leg is from being screwed (`eval/table_assembly.screw_leg_d2`).", ""]
     for name, r in summary["reproduction"].items():
         t = r["totals"]
         L += [f"### {name}", "",
@@ -373,14 +387,15 @@ def write_report(summary, path) -> Path:
               f"model level {t['levels']['level']:.1f} N/m; replay vs recorded "
               f"command, max |diff| {_fmt(t['max_command_mismatch_n'], 6)} N; trials whose leg left the "
               f"workspace (> 2 m from the base: not valid) {t.get('legs_out_of_workspace', 'n/a')}", "",
-              "| bag | scenario | leg | captured | home | trace compliant | trace before capture | trace stiff | ratio | trace pushed (mean) | compliant pushed | gated screwing | gated pushed | replay = commands | leg range m |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "| bag | scenario | leg | captured | home | trace compliant | trace before capture | trace stiff | ratio | trace pushed (mean) | compliant pushed | gated screwing | gated pushed | screw leg-frame d² | replay = commands | leg range m |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for m in r["trials"]:
             L.append(f"| {m['bag']} | {m['scenario']} | {m['leg']} | {m['captured']} | {m['screwed_home']} | "
                      f"{_fmt(m['trace_compliant_phase'], 1)} | {_fmt(m.get('trace_before_capture'), 1)} | "
                      f"{_fmt(m['trace_stiff_phase'], 1)} | "
                      f"{_fmt(m['ratio'])} | {_fmt(m.get('trace_push_mean'), 1)} | {m['compliant_while_pushed']} | "
                      f"{_fmt(m.get('gated_screwing'), 3)} | {_fmt(m.get('gated_push'), 3)} | "
+                     f"{_fmt(m.get('leg_d2_screwing') if m['scenario'] == 'assemble' else m.get('leg_d2_push'), 1)} | "
                      f"{_replay_ok(m)} | {_fmt(m.get('leg_range_m'), 2)} |")
         L.append("")
     for key, cap in (("reproduction", "influences and stiffness in reproduction (Fig. 5.5)"),
