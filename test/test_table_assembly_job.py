@@ -207,3 +207,14 @@ def test_the_covariance_floor_is_per_block_and_refuses_a_bad_sigma():
     for bad in (-0.1, float("nan")):
         with pytest.raises(LearningError, match="wrench floor"):
             covariance_floor(2, wrench_floor_nm=bad)
+
+
+def test_report_only_names_what_it_needs(tmp_path, capsys):
+    from lfd_nodes.jobs.table_assembly import main
+
+    assert main(["--report-only", "--results", str(tmp_path)]) == 2
+    assert "--dataset and --models" in capsys.readouterr().err
+    assert main(["--report-only", "--dataset", str(tmp_path / "none"), "--models", str(tmp_path),
+                 "--results", str(tmp_path)]) == 1
+    err = capsys.readouterr().err
+    assert "not found" in err and str(tmp_path / "none") in err and "learn_summary.json" in err

@@ -3,7 +3,8 @@
 ``python -m lfd_nodes.jobs.table_assembly [--name NAME] [--seed S] [--demos 16] [--trials 3]``
 (what ``scripts/lfd.sh table_assembly`` runs). ``--dataset DIR`` skips the
 recording and learns from an existing dataset; ``--models DIR`` also skips
-the learning.
+the learning; ``--report-only`` (with both) skips the trials too and makes the
+report of the trial bags already under ``--results`` again.
 
 1. Tool calibration (the table top on the sensor) unless
    ``data/calibration/table_assembly.json`` exists.
@@ -12,7 +13,7 @@ the learning.
    demonstrations (16: four per leg, §5.3.1), leg ``i % 4``, operator
    profiles cycled, every one ``train``. The arm is in gravity-compensation
    mode (no ``controller``: nothing publishes ``robot/wrench_command``).
-3. Learning (:mod:`lfd_nodes.jobs.learn_table`): MI selection, PGMM (6
+3. Learning (:mod:`lfd_nodes.jobs.learn_table`): MI selection, PGMM (5
    components, robot + leg frames), WLS + nearest-SPSD stiffness and the
    inverse-covariance estimate; the full model and the force-only and
    leg-only ablations.
@@ -155,6 +156,35 @@ def run_reproduction(out: Path, model: Path, initial_conditions, extras, *, seed
     return summarize(out, monitor, time.monotonic() - t0, "lockstep")
 
 
+def report_only(a) -> int:
+    """``--report-only``: the report of trial bags already recorded (after a change to the
+    evaluation, or with another ``--leg-gate`` for the replays). The runs' figures (bags, losses,
+    real-time factor) are kept from the previous ``summary.json`` when there is one."""
+    from lfd_nodes.bag.errors import BagError
+    from lfd_nodes.eval.table_assembly_report import evaluate
+
+    if a.dataset is None or a.models is None:
+        print("table_assembly: --report-only needs --dataset and --models", file=sys.stderr)
+        return 2
+    trials_root = a.results / "trials"
+    missing = [p for p in (a.dataset, a.models / "learn_summary.json", trials_root) if not p.exists()]
+    if missing:
+        print(f"table_assembly: --report-only: not found: {', '.join(map(str, missing))}", file=sys.stderr)
+        return 1
+    previous = a.results / "summary.json"
+    old = json.loads(previous.read_text()) if previous.is_file() else {}
+    try:
+        summary = evaluate(a.dataset, a.models, trials_root, a.results, runs=old.get("runs"), leg_gate=a.leg_gate)
+    except (BagError, ValueError, OSError) as e:      # a bad bag, model file or dataset, named
+        print(f"table_assembly: {e}", file=sys.stderr)
+        return 1
+    if "timing" in old:
+        summary["timing"] = old["timing"]
+    previous.write_text(json.dumps(summary, indent=2, default=str))
+    print(f"report: {a.results / 'report.md'}")
+    return 0
+
+
 def main(argv=None) -> int:
     from lfd_nodes.jobs.learn_table import learn_table
 
@@ -168,6 +198,9 @@ def main(argv=None) -> int:
     ap.add_argument("--dataset", type=Path, default=None, help="learn from this dataset (skip recording)")
     ap.add_argument("--models", type=Path, default=None, help="use these models (skip learning)")
     ap.add_argument("--results", type=Path, default=ROOT / "results" / RIG)
+    ap.add_argument("--report-only", action="store_true",
+                    help="no trials: evaluate the trial bags already under RESULTS/trials again (needs "
+                         "--dataset and --models) and rewrite the report")
     ap.add_argument("--leg-gate", type=float, default=LEG_GATE,
                     help="the controller's leg-frame gate, a chi-square quantile (1.0 = off: Eq. (5.2) alone)")
     a = ap.parse_args(argv)
@@ -175,6 +208,8 @@ def main(argv=None) -> int:
         PolicyLimits(leg_gate=a.leg_gate)      # the impedance policy's own rule
     except ValueError as e:
         ap.error(f"--leg-gate: {e}")
+    if a.report_only:
+        return report_only(a)
     t_start = time.monotonic()
     timing = {}
     try:
