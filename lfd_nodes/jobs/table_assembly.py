@@ -158,8 +158,9 @@ def run_reproduction(out: Path, model: Path, initial_conditions, extras, *, seed
 
 def report_only(a) -> int:
     """``--report-only``: the report of trial bags already recorded (after a change to the
-    evaluation, or with another ``--leg-gate`` for the replays). The runs' figures (bags, losses,
-    real-time factor) are kept from the previous ``summary.json`` when there is one."""
+    evaluation). The runs' figures (bags, losses, real-time factor), the timing and — unless
+    ``--leg-gate`` is given — the leg-frame gate the replays use are taken from the previous
+    ``summary.json`` when there is one."""
     from lfd_nodes.bag.errors import BagError
     from lfd_nodes.eval.table_assembly_report import evaluate
 
@@ -173,8 +174,10 @@ def report_only(a) -> int:
         return 1
     previous = a.results / "summary.json"
     old = json.loads(previous.read_text()) if previous.is_file() else {}
+    # the replays must run the policy the trials ran: the previous report's gate unless told otherwise
+    gate = a.leg_gate if a.leg_gate is not None else float(old.get("leg_gate", LEG_GATE))
     try:
-        summary = evaluate(a.dataset, a.models, trials_root, a.results, runs=old.get("runs"), leg_gate=a.leg_gate)
+        summary = evaluate(a.dataset, a.models, trials_root, a.results, runs=old.get("runs"), leg_gate=gate)
     except (BagError, ValueError, OSError) as e:      # a bad bag, model file or dataset, named
         print(f"table_assembly: {e}", file=sys.stderr)
         return 1
@@ -201,15 +204,17 @@ def main(argv=None) -> int:
     ap.add_argument("--report-only", action="store_true",
                     help="no trials: evaluate the trial bags already under RESULTS/trials again (needs "
                          "--dataset and --models) and rewrite the report")
-    ap.add_argument("--leg-gate", type=float, default=LEG_GATE,
-                    help="the controller's leg-frame gate, a chi-square quantile (1.0 = off: Eq. (5.2) alone)")
+    ap.add_argument("--leg-gate", type=float, default=None,
+                    help=f"the controller's leg-frame gate, a chi-square quantile (1.0 = off: Eq. (5.2) alone; "
+                         f"default {LEG_GATE}, with --report-only the one of the previous report)")
     a = ap.parse_args(argv)
     try:
-        PolicyLimits(leg_gate=a.leg_gate)      # the impedance policy's own rule
+        PolicyLimits(leg_gate=LEG_GATE if a.leg_gate is None else a.leg_gate)   # the policy's own rule
     except ValueError as e:
         ap.error(f"--leg-gate: {e}")
     if a.report_only:
         return report_only(a)
+    a.leg_gate = LEG_GATE if a.leg_gate is None else a.leg_gate
     t_start = time.monotonic()
     timing = {}
     try:
