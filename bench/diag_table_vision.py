@@ -26,14 +26,11 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from lfd_nodes.control.impedance_policy import DEFAULT_LEG_GATE, PolicyLimits  # noqa: E402
 from lfd_nodes.eval.table_assembly import (BEFORE_CAPTURE_S, demo_phases, leg_association,  # noqa: E402
-                                           model_levels, read_trial, replay_trial_fast, screw_leg_d2,
-                                           trial_metrics)
+                                           model_levels, read_trial, replay_trial_fast, trial_metrics)
 from lfd_nodes.jobs.learn_table import load_table_dataset  # noqa: E402
 from lfd_nodes.learning.model_io import load_model  # noqa: E402
 
@@ -63,20 +60,15 @@ def main(argv=None) -> int:
               f"{len(bags)} trial bags")
         for bag in bags:
             tr = read_trial(bag)
-            m, mo = (trial_metrics(tr, replay_trial_fast(tr, model, PolicyLimits(leg_gate=g)), levels,
-                                   tr["scenario"], model=model, screw_components=owners)
-                     for g in (DEFAULT_LEG_GATE, 1.0))           # with the controller's gate, without
+            m = trial_metrics(tr, replay_trial_fast(tr, model, PolicyLimits(leg_gate=DEFAULT_LEG_GATE)), levels,
+                              tr["scenario"], model=model, screw_components=owners)
+            # the gate off: only the traces and verdicts (the d² do not depend on the gate)
+            mo = trial_metrics(tr, replay_trial_fast(tr, model, PolicyLimits(leg_gate=1.0)), levels, tr["scenario"])
             line = f"  {bag.name} {tr['scenario']:8s} leg {tr['leg_index']}"
-            cap = tr["thread"] >= 0
-            if tr["scenario"] == "assemble" and cap.any():
-                first = int(np.argmax(cap))
-                start = max(0, first - int(BEFORE_CAPTURE_S * 1e3))
-                w = np.zeros(len(cap), bool)
-                w[start:first] = True
-                li = np.searchsorted(tr["leg_t"], tr["t_ns"][[start, first]], side="right") - 1
-                rise = float(tr["leg"][li[0], 2] - tr["leg"][li[1], 2]) if (li >= 0).all() else None
+            if tr["scenario"] == "assemble" and m["captured"]:
+                drop = m["leg_drop_before_capture_m"]
                 line += (f": d² screwing {_f(m['leg_d2_screwing'])}, last {BEFORE_CAPTURE_S:g} s before capture "
-                         f"{_f(screw_leg_d2(tr, model, owners, w))} (leg {_f(rise * 100 if rise is not None else None)} "
+                         f"{_f(m['leg_d2_before_capture'])} (leg {_f(None if drop is None else drop * 100)} "
                          f"cm above at its start); trace screwing, gate {_f(m['trace_stiff_phase'])} / off "
                          f"{_f(mo['trace_stiff_phase'])} N/m")
             else:

@@ -151,6 +151,9 @@ def test_screw_leg_d2_reads_the_window_and_the_latest_leg_pose():
     assert m["leg_d2_screwing"] == pytest.approx(0.0)            # stiff = [1, 2]: component 1 while screwed
     # pushed over [300, 1000) ms: 300 ms at d² 1.01 (to component 1), 400 at 0 -> median 0
     assert m["leg_d2_push"] == pytest.approx(0.0)
+    # the second before the capture at 600 ms: the leg at z -1 (d² 1.01 to component 1) until it is captured
+    assert m["leg_d2_before_capture"] == pytest.approx(1.01)
+    assert m["leg_drop_before_capture_m"] == pytest.approx(-1.0)     # it rose 1 m to its thread
     tilted = trial_metrics(dict(trial, thread=np.full(n, -1.0)), {"trace": np.full(n, 100.0)}, levels,
                            "tilted", model=LegOnly(), screw_components=[2])
     assert tilted["leg_d2_screwing"] is None

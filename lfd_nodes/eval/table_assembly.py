@@ -240,8 +240,10 @@ def screw_leg_d2(trial: dict, model, components, window, stride: int = 20):
 def trial_metrics(trial: dict, replay: dict, levels: dict, scenario: str, model=None,
                   screw_components=None) -> dict:
     """Numbers of one trial (module notes). With ``model`` (one with a leg frame), also
-    ``leg_d2_screwing`` / ``leg_d2_push``: :func:`screw_leg_d2` over the screwing and the pushing
-    windows, to ``screw_components`` (default: the model's stiff components)."""
+    ``leg_d2_screwing`` / ``leg_d2_push`` / ``leg_d2_before_capture``: :func:`screw_leg_d2` over the
+    screwing, the pushing and the before-capture windows, to ``screw_components`` (default: the
+    model's stiff components); and ``leg_drop_before_capture_m``, how far the leg came down over
+    the before-capture window."""
     trace = replay["trace"]
     captured = trial["thread"] >= 0
     home = any(e.get("event") == "screwed_home" for e in trial["events"])
@@ -259,9 +261,10 @@ def trial_metrics(trial: dict, replay: dict, levels: dict, scenario: str, model=
     # thesis §1.4.3: with vision alone the robot "may become stiff" while the leg is close to its
     # thread but not yet in it (person 1 placing it): the last BEFORE_CAPTURE_S before the capture
     first = int(np.argmax(captured)) if captured.any() else None
+    placing = np.zeros(len(trace), bool)
     if first:
-        window = trace[max(0, first - int(BEFORE_CAPTURE_S * 1e3)):first]
-        out["trace_before_capture"] = float(window.mean())
+        placing[max(0, first - int(BEFORE_CAPTURE_S * 1e3)):first] = True
+        out["trace_before_capture"] = float(trace[placing].mean())
         out["stiff_before_capture"] = bool(out["trace_before_capture"] >= levels["level"])
     else:
         out["trace_before_capture"] = out["stiff_before_capture"] = None
@@ -289,10 +292,17 @@ def trial_metrics(trial: dict, replay: dict, levels: dict, scenario: str, model=
     if out["leg_in_workspace"] is False:
         out["compliant_while_pushed"] = None      # not a valid trial (module notes)
     comps = screw_components
-    if comps is None:
-        comps = [i for i in range(model.n_components) if i not in levels["compliant"]] if model is not None else []
-    out["leg_d2_screwing"] = screw_leg_d2(trial, model, comps, screwing) if screwing.any() else None
-    out["leg_d2_push"] = screw_leg_d2(trial, model, comps, pushing) if pushing.any() else None
+    if comps is None and model is not None:
+        comps = [i for i in range(model.n_components) if i not in levels["compliant"]]
+    out["leg_d2_screwing"] = screw_leg_d2(trial, model, comps, screwing)
+    out["leg_d2_push"] = screw_leg_d2(trial, model, comps, pushing)
+    out["leg_d2_before_capture"] = screw_leg_d2(trial, model, comps, placing)
+    # how far the leg came down over that last second (m): it is that far above its thread at its start
+    out["leg_drop_before_capture_m"] = None
+    if first and len(trial.get("leg_t", ())):
+        li = np.searchsorted(trial["leg_t"], trial["t_ns"][[int(np.argmax(placing)), first]], side="right") - 1
+        if (li >= 0).all():
+            out["leg_drop_before_capture_m"] = float(trial["leg"][li[0], 2] - trial["leg"][li[1], 2])
     return out
 
 
