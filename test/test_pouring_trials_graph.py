@@ -8,7 +8,7 @@ import numpy as np
 
 from graph_util import fresh_domain_id
 from lfd_nodes.bag.reader import read_joint_states
-from lfd_nodes.eval.pouring import trial_outcome
+from lfd_nodes.eval.pouring import state_entries, trial_outcome
 from lfd_nodes.jobs.evaluate_pouring import run_pouring_trials
 from lfd_nodes.learning.hmm import GaussianHMM
 from lfd_nodes.learning.model_io import save_model
@@ -59,3 +59,7 @@ def test_one_position_controlled_trial_tilts_the_bottle_after_the_hold(tmp_path)
     o = trial_outcome(bag)
     assert o["fill_ml"] == 900.0 and o["poured_ml"] == 0.0 and o["deterministic"]
     assert abs(o["max_tilt_deg"] - turned) < 1.0
+    # the forward variable replayed on the bag: one state, likeliest from the first model step on
+    e = state_entries(model, bag)
+    assert e == {"entries": [{"state": 1, "t_s": e["entries"][0]["t_s"], "poured_ml": 0.0}], "changes": 0}
+    assert 0.19 < e["entries"][0]["t_s"] < 0.3      # the first step after the 0.2 s hold

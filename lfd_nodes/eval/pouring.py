@@ -39,6 +39,7 @@ import numpy as np  # noqa: E402
 from lfd_nodes.eval.plots import _save  # noqa: E402  (one figure writer for every report)
 
 DRINK_ML = 100.0
+ABSORBING = 0.999      # a self-transition at least this: the state is reported as absorbing, not as a stay
 TRIAL_TOPICS = ["joint_states", "ft_sensor/compensated", "robot/joint_command", "task/volumes", "task/pour",
                 "task/events", "episode"]
 
@@ -221,10 +222,9 @@ def activation(t, h, q6_deg, title, path) -> Path:
     return _save(fig, path)
 
 
-def replay_activation(model_path, bag_path):
-    """Run :class:`NextPositionPolicy` on a trial bag's recorded (wrench, q) stream;
-    returns (t at each model step s, h (steps, K), q6 at the steps deg). The same
-    policy object the controller ran, on the same inputs."""
+def _replay(model_path, bag_path):
+    """(wrench stamp at each model step ns, h (steps, K), q6 at the steps deg from the first sample,
+    the bag's first wrench stamp ns) of :func:`replay_activation`."""
     from lfd_nodes.bag.reader import read_joint_states, read_wrench
     from lfd_nodes.control.next_position import NextPositionPolicy
 
@@ -232,7 +232,7 @@ def replay_activation(model_path, bag_path):
     ws, w, _ = read_wrench(bag_path, "/ft_sensor/compensated")
     js, names, pos, _, _ = read_joint_states(bag_path, "/joint_states")
     pos_at = {int(s): p for s, p in zip(js, pos)}
-    ts, hs, qs = [], [], []
+    ss, hs, qs = [], [], []
     steps = 0
     for s, x in zip(ws, w):
         q = pos_at.get(int(s))
@@ -241,10 +241,83 @@ def replay_activation(model_path, bag_path):
         policy.update(int(s), x, q)
         if policy.n_steps != steps:
             steps = policy.n_steps
-            ts.append((int(s) - int(ws[0])) * 1e-9)
+            ss.append(int(s))
             hs.append(policy.h)
             qs.append(math.degrees(q[5] - pos[0, 5]))
-    return np.asarray(ts), np.asarray(hs), np.asarray(qs)
+    return np.asarray(ss, dtype=np.int64), np.asarray(hs), np.asarray(qs), int(ws[0])
+
+
+def replay_activation(model_path, bag_path):
+    """Run :class:`NextPositionPolicy` on a trial bag's recorded (wrench, q) stream;
+    returns (t at each model step s, h (steps, K), q6 at the steps deg). The same
+    policy object the controller ran, on the same inputs."""
+    ss, h, q6, origin = _replay(model_path, bag_path)
+    return (ss - origin) * 1e-9, h, q6
+
+
+def state_entries(model_path, bag_path) -> dict:
+    """Where GMRa's forward variable went in a trial, replayed as :func:`replay_activation`
+    does: ``{"entries": [{"state" (1-based), "t_s", "poured_ml"}], "changes": n}`` — the
+    first model step at which each state became the likeliest, in order, with what the
+    glass held (plus what was in flight) at that step (``task/volumes``, ground truth:
+    evaluation only), and how often the likeliest state changed over the trial."""
+    from lfd_nodes.bag.reader import open_bag
+
+    ss, h, _, origin = _replay(model_path, bag_path)
+    vt, v = _volumes(open_bag(bag_path))
+    poured = (np.interp(ss, vt, v[:, 1] + v[:, 2]) if len(vt) and len(ss) else np.full(len(ss), np.nan))
+    best = np.argmax(h, axis=1) if len(h) else np.zeros(0, dtype=int)
+    entries, seen = [], set()
+    for s, k, ml in zip(ss, best, poured):
+        if int(k) not in seen:
+            seen.add(int(k))
+            entries.append({"state": int(k) + 1, "t_s": round((int(s) - origin) * 1e-9, 2),
+                            "poured_ml": round(float(ml), 1)})
+    return {"entries": entries, "changes": int(np.count_nonzero(np.diff(best))) if len(best) else 0}
+
+
+def rest_load_map(thetas, components, starts_ml, selected):
+    """ml in the bottle as a straight line of one load component of the compensated wrench at
+    rest: ``(component, slope, intercept)`` fitted to the PHMM's training θ (``components``,
+    one row per drink, at rest before the drink) and the ground-truth ml each of those drinks
+    started from (evaluation only). The component is Tx if the model selected it, else Fz,
+    else None is returned (no selected input is a load); None also with fewer than 2 drinks."""
+    comp = next((c for c in ("Tx", "Fz") if c in selected and c in components), None)
+    thetas = np.asarray(thetas, dtype=float)
+    if comp is None or len(starts_ml) != len(thetas) or len(thetas) < 2:
+        return None
+    x = thetas[:, list(components).index(comp)]
+    if np.ptp(x) <= 0:
+        return None
+    slope, icpt = np.polyfit(x, np.asarray(starts_ml, dtype=float), 1)
+    return comp, float(slope), float(icpt)
+
+
+def state_bands(model, load_map=None) -> list:
+    """Each state of a ``q(t+1)`` HMM (header ``features``, ``scaling``, ``learning_rate_hz``)
+    in physical units: ``{"state" (1-based), "stay_s"`` (expected stay from its
+    self-transition, ``1 / (1 - a_ii)`` steps; None when ``a_ii >= ABSORBING``: a last
+    state left only through GMRa's transition floor), ``"wrench"`` ({component: [mean, sd]}),
+    ``"joints_deg"`` ({joint: mean}), and with ``load_map`` (:func:`rest_load_map`)
+    ``"load_ml"`` [mean, sd]: the state's load read as ml in the bottle}."""
+    hx = model.header_extra_
+    sel, joints = hx["features"]["selected"], hx["features"]["joints"]
+    mean, scale = np.asarray(hx["scaling"]["mean"]), np.asarray(hx["scaling"]["scale"])
+    rate = float(hx["learning_rate_hz"])
+    rows = []
+    for k in range(model.n_states):
+        mu = model.means_[k] * scale + mean
+        sd = np.sqrt(np.diag(model.covars_[k])) * scale
+        stay = float(model.transmat_[k, k])
+        r = {"state": k + 1, "stay_s": None if stay >= ABSORBING else round(1.0 / (1.0 - stay) / rate, 2),
+             "wrench": {c: [round(float(mu[i]), 4), round(float(sd[i]), 4)] for i, c in enumerate(sel)},
+             "joints_deg": {j: round(math.degrees(mu[len(sel) + i]), 1) for i, j in enumerate(joints)}}
+        if load_map is not None:
+            c, slope, icpt = load_map
+            i = sel.index(c)
+            r["load_ml"] = [round(slope * float(mu[i]) + icpt, 1), round(abs(slope) * float(sd[i]), 1)]
+        rows.append(r)
+    return rows
 
 
 def volumes_bar(groups, teacher_ml, path) -> Path:

@@ -30,9 +30,14 @@ marginal of the HMM state that explains the training drinks' starts
 (the state most probable at the first sample of the training drinks);
 inside means d² below the χ² 95 % quantile of the input dimension. The
 report lists every HMM trial nearest start first (d², d, inside or not,
-ml, error) and plots ml against d² (``first_state.png``);
-``--report-only [--results DIR]`` re-renders ``report.md`` and that figure
-from ``summary.json`` alone (no trial is run).
+ml, error, and the states its forward variable went through with the ml
+poured at each first entry, :func:`state_analysis`) and plots ml against d²
+(``first_state.png``); a table gives the HMM's states in physical units,
+each state's load read as ml in the bottle, so a pour's end can be read
+against the states' load bands (README, pouring results, says what that
+showed). ``--report-only [--results DIR]`` re-renders ``report.md`` and that
+figure from ``summary.json`` (no trial is run), adding the state analysis
+from the results' models and trial bags where the summary lacks it.
 
 The thesis's bigger bottle is a rig parameter (``rig_params {"bottle":
 "1.5l"}``); the filter keeps the tool calibrated with the EMPTY 1 l bottle
@@ -164,6 +169,41 @@ def first_state_distance(hmm_path, bag_path) -> float:
     return float(d @ np.linalg.solve(cov, d))
 
 
+def state_analysis(results, trials, teacher, notes) -> dict:
+    """What the models' states did, from the trial bags and the model files in ``results``
+    (no trial is run): every trial of ``trials`` ({model: [outcome]}) without ``state_entries``
+    gets them (:func:`lfd_nodes.eval.pouring.state_entries`, replayed with its own model);
+    returns the summary's ``learning`` keys ``load_map`` and ``hmm_state_bands`` (the HMM's
+    states in physical units, the load read as ml through the rest map of the PHMM
+    execution's drink starts: θ at rest against the ground-truth fill, evaluation only).
+    A missing bag or model is a note, not an error: these are figures of the analysis."""
+    from lfd_nodes.learning.model_io import load_model
+
+    results = Path(results)
+    for m, rows in trials.items():
+        for o in rows:
+            if o.get("state_entries") is not None:
+                continue
+            try:
+                o["state_entries"] = ev.state_entries(results / "models" / f"{m}.npz",
+                                                      results / "trials" / f"{m}_{o['bottle']}" / o["bag"])
+            except Exception as e:
+                o["state_entries"] = None
+                notes.append(f"{o.get('bag')} ({m}): no state entries ({type(e).__name__}: {e})")
+    try:
+        hmm, phmm = load_model(results / "models" / "hmm.npz"), load_model(results / "models" / "phmm.npz")
+    except Exception as e:
+        notes.append(f"no HMM state table ({type(e).__name__}: {e})")
+        return {"load_map": None, "hmm_state_bands": None}
+    px = phmm.header_extra_
+    starts = next((e["starts_ml"] for e in teacher["executions"] if e["execution"] == px["training"]["execution"]),
+                  [])
+    lm = ev.rest_load_map(px["theta"]["training"], px["theta"]["components"], starts,
+                          hmm.header_extra_["features"]["selected"])
+    return {"load_map": None if lm is None else {"component": lm[0], "slope_ml": lm[1], "intercept_ml": lm[2]},
+            "hmm_state_bands": ev.state_bands(hmm, lm)}
+
+
 def run_evaluation(dataset, results, *, parallel=2, command="", progress=print) -> dict:
     from scipy.stats import chi2
 
@@ -251,6 +291,7 @@ def run_evaluation(dataset, results, *, parallel=2, command="", progress=print) 
                     o["hmm_first_state_d2"] = None
                     notes.append(f"{o['bag']}: no first-state distance ({e})")
                 outcomes.setdefault(m, []).append(o)
+    states = state_analysis(results, outcomes, teacher, notes)
     k_in = len(hx["features"]["selected"]) + len(hx["features"]["joints"])
     d2_limit = float(chi2.ppf(0.95, k_in))
 
@@ -286,7 +327,8 @@ def run_evaluation(dataset, results, *, parallel=2, command="", progress=print) 
                                                               "design_condition_number", "ridge", "rest_s")},
                      "hmm_first_state": first_state, "first_state_d2_limit": round(d2_limit, 2),
                      "topology": hx.get("topology", "ergodic"), "learning_rate_hz": rate,
-                     "forward_inputs": hx.get("gmra", {}).get("forward_inputs", "all")},
+                     "forward_inputs": hx.get("gmra", {}).get("forward_inputs", "all"),
+                     **states},
         "teacher": {**teacher, "stats": t_stats}, "trials": outcomes, "stats": stats, "targets": targets,
         "timing_s": {"learn": round(t_learn, 1), "trials": round(t_trials, 1),
                      "total": round(time.monotonic() - t0, 1)},
@@ -434,8 +476,9 @@ def write_report(s, path) -> Path:
     ts = s["teacher"]["stats"]
     a(f"Teacher (the dataset's {ts.get('n')} drinks): mean {ts.get('mean')}, std {ts.get('std')}, "
       f"range {ts.get('min')}–{ts.get('max')}.\n")
-    a("| set | bottle | fill ml | HMM ml | PHMM ml | HMM start d² (limit " + f"{lr['first_state_d2_limit']}) |")
-    a("|---|---|---|---|---|---|")
+    a("| set | bottle | fill ml | HMM ml | PHMM ml | HMM start d² (limit " + f"{lr['first_state_d2_limit']}) "
+      "| PHMM states entered: state (ml poured then) |")
+    a("|---|---|---|---|---|---|---|")
     by = {}
     for m, rows in s["trials"].items():
         for o in rows:
@@ -443,7 +486,7 @@ def write_report(s, path) -> Path:
     for (st, bottle, fill), d in by.items():
         h, p = d.get("hmm"), d.get("phmm")
         a(f"| {st} | {bottle} | {fill:.0f} | {h['poured_ml'] if h else '-'} | {p['poured_ml'] if p else '-'} | "
-          f"{(h or p or {}).get('hmm_first_state_d2', '-')} |")
+          f"{(h or p or {}).get('hmm_first_state_d2', '-')} | {entries_text((p or {}).get('state_entries'))} |")
     a("")
     q = [e for e in s["teacher"]["executions"] if e["split"] == "query"]
     for e in q:
@@ -493,6 +536,11 @@ def write_report(s, path) -> Path:
     a("")
     if "first_state" in s["figures"]:
         a("![first state](first_state.png)\n")
+    bands = state_band_lines(s)
+    if bands:
+        a("### The HMM's states in physical units\n")
+        L.extend(bands)
+        a("")
     a("## Timing and notes\n")
     a(f"Learning {s['timing_s']['learn']} s, trials {s['timing_s']['trials']} s, total {s['timing_s']['total']} s.\n")
     for n in s["notes"]:
@@ -512,21 +560,34 @@ def first_state_rows(s) -> list:
         rows.append({"set": o["set"], "bottle": o["bottle"], "fill_ml": o["fill_ml"], "d2": d2,
                      "d": None if d2 is None else round(math.sqrt(max(d2, 0.0)), 2),
                      "inside": None if d2 is None else d2 <= limit, "hmm_ml": ml, "error_ml": err,
-                     "within_15": None if err is None else abs(err) <= 15})
+                     "within_15": None if err is None else abs(err) <= 15,
+                     "entries": (o.get("state_entries") or {}).get("entries"),
+                     "changes": (o.get("state_entries") or {}).get("changes")})
     return sorted(rows, key=lambda r: (r["d2"] is None, r["d2"] if r["d2"] is not None else 0.0))
+
+
+def entries_text(entries) -> str:
+    """``state_entries`` as ``1 (0) → 2 (0) → 5 (4.4)``: each state on first becoming the likeliest, with
+    the ml poured by then; ``-`` when there are none."""
+    if not entries or not entries.get("entries"):
+        return "-"
+    return " → ".join(f"{e['state']} ({e['poured_ml']:g})" for e in entries["entries"])
 
 
 def first_state_lines(s) -> list:
     """The report's per-trial table of the HMM first-state test and one sentence of what it shows."""
     rows = first_state_rows(s)
-    out = ["| start d² | d (σ) | in first state | set | bottle | fill ml | HMM ml | error ml | within ±15 |",
-           "|---|---|---|---|---|---|---|---|---|"]
+    out = ["| start d² | d (σ) | in first state | set | bottle | fill ml | HMM ml | error ml | within ±15 "
+           "| states entered: state (ml poured then) | changes |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         yn = {True: "yes", False: "no", None: "-"}
+        path = entries_text({"entries": r.get("entries")})
         out.append(f"| {r['d2'] if r['d2'] is not None else '-'} | {r['d'] if r['d'] is not None else '-'} | "
                    f"{yn[r['inside']]} | {r['set']} | {r['bottle']} | {r['fill_ml']:.0f} | "
                    f"{r['hmm_ml'] if r['hmm_ml'] is not None else '-'} | "
-                   f"{r['error_ml'] if r['error_ml'] is not None else '-'} | {yn[r['within_15']]} |")
+                   f"{r['error_ml'] if r['error_ml'] is not None else '-'} | {yn[r['within_15']]} | {path} | "
+                   f"{r['changes'] if r.get('changes') is not None else '-'} |")
     inside = [r for r in rows if r["inside"] and r["error_ml"] is not None]
     outside = [r for r in rows if r["inside"] is False and r["error_ml"] is not None]
 
@@ -544,6 +605,34 @@ def first_state_lines(s) -> list:
                   "The HMM works inside its first state and degrades outside it."
                   if inside and all(r["within_15"] for r in inside) and (not outside or rms(outside) > rms(inside))
                   else "The first-state claim is not shown by these trials."))
+    return out
+
+
+def state_band_lines(s) -> list:
+    """The report's table of the HMM's states in physical units (:func:`lfd_nodes.eval.pouring.state_bands`):
+    expected stay, the load read as ml in the bottle, the selected wrench and the joints' means."""
+    bands, lm = s["learning"].get("hmm_state_bands"), s["learning"].get("load_map")
+    if not bands:
+        return []
+    wr = list(bands[0]["wrench"])
+    js = list(bands[0]["joints_deg"])
+    out = ["| state | expected stay s | load as ml in the bottle | " + " | ".join(f"{c} mean ± sd" for c in wr)
+           + " | " + " | ".join(f"{j} deg" for j in js) + " |",
+           "|---" * (3 + len(wr) + len(js)) + "|"]
+    for b in bands:
+        load = "-" if b.get("load_ml") is None else f"{b['load_ml'][0]:.0f} ± {b['load_ml'][1]:.0f}"
+        stay = "absorbing" if b["stay_s"] is None else f"{b['stay_s']:g}"
+        out.append(f"| {b['state']} | {stay} | {load} | "
+                   + " | ".join(f"{b['wrench'][c][0]:+.4f} ± {b['wrench'][c][1]:.4f}" for c in wr) + " | "
+                   + " | ".join(f"{b['joints_deg'][j]:.1f}" for j in js) + " |")
+    out.append("")
+    if lm:
+        out.append(f"Load as ml: ml in the bottle = {lm['slope_ml']:.1f} · {lm['component']} {lm['intercept_ml']:+.1f}, "
+                   f"the straight line through the PHMM execution's drinks at rest ({lm['component']} of θ against "
+                   "the ground-truth fill each drink started from; evaluation only), applied to each state's mean "
+                   "and sd. The trial table above lists, for every trial, each state the forward variable made its "
+                   "likeliest for the first time and what had been poured by then (fill − poured = the load left), "
+                   "to be read against these bands.")
     return out
 
 
@@ -591,6 +680,8 @@ def rerender_report(results) -> Path:
         from lfd_nodes.learning.model_io import read_header
         f = read_header(results / "models" / "hmm.npz")["extra"]["features"]
         s["learning"]["first_state_dim"] = len(f["selected"]) + len(f["joints"])
+    if "hmm_state_bands" not in s["learning"] or any("state_entries" not in o for r in s["trials"].values() for o in r):
+        s["learning"].update(state_analysis(results, s["trials"], s["teacher"], s["notes"]))
     (results / "summary.json").write_text(json.dumps(s, indent=2, default=json_default))
     return write_report(s, results / "report.md")
 
