@@ -23,6 +23,12 @@ two fill levels), :func:`activation` (GMRa's normalised forward variable
 over a trial, replayed on the trial bag's own recorded inputs by the same
 :class:`~lfd_nodes.control.next_position.NextPositionPolicy`),
 :func:`volumes_bar` (ml per drink, every set, both models, the teacher).
+
+Tables of the states (the report's "states entered" and "The HMM's states in
+physical units"): :func:`state_entries` (the states a trial's forward variable
+went through, replayed as the activation figure is, with the ml poured at each
+first entry), :func:`state_bands` (an HMM's states in physical units) and
+:func:`rest_load_map` (the line that reads a state's load as ml in the bottle).
 """
 from __future__ import annotations
 
