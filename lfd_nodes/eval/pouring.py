@@ -279,7 +279,7 @@ def state_entries(model_path, bag_path) -> dict:
             seen.add(int(k))
             entries.append({"state": int(k) + 1, "t_s": round((int(s) - origin) * 1e-9, 2),
                             "poured_ml": round(float(ml), 1)})
-    return {"entries": entries, "changes": int(np.count_nonzero(np.diff(best))) if len(best) else 0}
+    return {"entries": entries, "changes": int(np.count_nonzero(np.diff(best)))}
 
 
 def rest_load_map(thetas, components, starts_ml, selected):

@@ -550,8 +550,8 @@ def write_report(s, path) -> Path:
 
 
 def first_state_rows(s) -> list:
-    """Every HMM trial of a summary as ``{set, bottle, fill_ml, d2, d, inside, hmm_ml, error_ml, within_15}``,
-    nearest start (smallest d²) first; trials without a distance last."""
+    """Every HMM trial of a summary as ``{set, bottle, fill_ml, d2, d, inside, hmm_ml, error_ml, within_15,
+    state_entries}``, nearest start (smallest d²) first; trials without a distance last."""
     limit = s["learning"]["first_state_d2_limit"]
     rows = []
     for o in s["trials"].get("hmm", []):
@@ -561,8 +561,7 @@ def first_state_rows(s) -> list:
                      "d": None if d2 is None else round(math.sqrt(max(d2, 0.0)), 2),
                      "inside": None if d2 is None else d2 <= limit, "hmm_ml": ml, "error_ml": err,
                      "within_15": None if err is None else abs(err) <= 15,
-                     "entries": (o.get("state_entries") or {}).get("entries"),
-                     "changes": (o.get("state_entries") or {}).get("changes")})
+                     "state_entries": o.get("state_entries")})
     return sorted(rows, key=lambda r: (r["d2"] is None, r["d2"] if r["d2"] is not None else 0.0))
 
 
@@ -582,12 +581,12 @@ def first_state_lines(s) -> list:
            "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         yn = {True: "yes", False: "no", None: "-"}
-        path = entries_text({"entries": r.get("entries")})
+        states = r["state_entries"] or {}
         out.append(f"| {r['d2'] if r['d2'] is not None else '-'} | {r['d'] if r['d'] is not None else '-'} | "
                    f"{yn[r['inside']]} | {r['set']} | {r['bottle']} | {r['fill_ml']:.0f} | "
                    f"{r['hmm_ml'] if r['hmm_ml'] is not None else '-'} | "
-                   f"{r['error_ml'] if r['error_ml'] is not None else '-'} | {yn[r['within_15']]} | {path} | "
-                   f"{r['changes'] if r.get('changes') is not None else '-'} |")
+                   f"{r['error_ml'] if r['error_ml'] is not None else '-'} | {yn[r['within_15']]} | {entries_text(states)} | "
+                   f"{states.get('changes', '-')} |")
     inside = [r for r in rows if r["inside"] and r["error_ml"] is not None]
     outside = [r for r in rows if r["inside"] is False and r["error_ml"] is not None]
 
