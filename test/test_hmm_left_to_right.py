@@ -93,3 +93,28 @@ def test_bic_counts_and_fit_helper():
     X, lengths = _sequences(seed=5)
     hmm = fit_left_to_right(X, lengths, 3, q_columns=[0], seed=0)
     assert hmm.n_states == 3 and np.all(np.tril(hmm.transmat_, -1) < 1e-4)
+
+
+def test_fit_keeps_structural_zeros_under_the_floor():
+    # half the sequences pass through a hold at 3 on their way from 0 to 6, half go straight: the
+    # data ask for a skip past the hold at 3, which a left-to-right chain (stay or next) forbids.
+    # Every transition but "stay" and "next" is exactly 0 at the start and stays exactly 0 after
+    # Baum-Welch with its floor; before the rule the floor (1e-6) let EM grow that skip.
+    rng = np.random.default_rng(3)
+    Xs, lengths = [], []
+    for m in range(8):
+        mid = np.full(40, 3.0) if m % 2 == 0 else np.zeros(0)
+        q = np.r_[np.zeros(40), mid, np.full(40, 6.0)]
+        Xs.append(np.column_stack([q + 0.05 * rng.standard_normal(q.size), 0.2 * rng.standard_normal(q.size)]))
+        lengths.append(q.size)
+    X, lengths = np.vstack(Xs), np.asarray(lengths)
+    init = left_to_right_init(X, lengths, 3, reg_covar=1e-3, min_transition=1e-6)
+    hmm = GaussianHMM(n_states=3, reg_covar=1e-3, min_transition=1e-6, max_iter=50)
+    hmm.startprob_, hmm.transmat_, hmm.means_, hmm.covars_ = (init.startprob_, init.transmat_,
+                                                              init.means_, init.covars_)
+    hmm.fit(X, lengths, init=False)
+    assert hmm.transmat_[0, 2] == 0.0 and np.all(np.tril(hmm.transmat_, -1) == 0.0)
+    assert hmm.startprob_.tolist() == [1.0, 0.0, 0.0]
+    # an ergodic start has no zeros, so the floor still holds every entry above 0
+    erg = GaussianHMM(n_states=3, reg_covar=1e-3, min_transition=1e-6, max_iter=50, random_state=0).fit(X, lengths)
+    assert np.all(erg.transmat_ >= 1e-6 / 2)

@@ -276,6 +276,38 @@ def test_bic_sweep_keeps_to_the_range_without_a_cap_or_for_one_number():
     assert any("at the cap 4" in line for line in lines)
 
 
+def test_bic_sweep_extends_with_the_fit_it_is_given():
+    # the pouring learner hands its left-to-right fit to the same sweep: the extension rule and the
+    # rows are the sweep's, the scores and any extra column the fit's
+    from lfd_nodes.jobs.learn import bic_range_note, bic_sweep
+    from lfd_nodes.learning.hmm import GaussianHMM
+
+    planned = {2: 90.0, 3: 70.0, 4: 60.0, 5: 50.0, 6: 55.0, 7: 52.0, 8: 40.0}   # lowest at 5, then 8
+    fitted = []
+
+    def fit_one(n):
+        fitted.append(n)
+        model = GaussianHMM(n_states=n)
+        model.n_iter_ = 1
+        return model, {"n_states": n, "log_likelihood": -planned[n], "n_parameters": n, "bic": planned[n],
+                       "converged": True, "topology": "left_to_right"}
+
+    z, lengths = _clusters(2)
+    best, rows = bic_sweep(z, lengths, (2, 4), seed=0, progress=_quiet([]), extend_to=20, fit_one=fit_one)
+    # 4 was the top and the lowest: on to 5 (lower), 6 and 7 (both higher than 5): stop; 8 never fitted
+    assert fitted == [2, 3, 4, 5, 6, 7] and best.n_states == 5
+    assert all(r["topology"] == "left_to_right" and "seconds" in r and r["n_iter"] == 1 for r in rows)
+    header = {"bic": rows, "n_states": best.n_states,
+              "provenance": {"config": {"n_states_range": [2, 4], "states_cap": 20}}}
+    assert bic_range_note(header) == ", extended from 2..4: its lowest BIC was at 4"
+    # not extended, pick at the top: the note says the pick is the range's
+    fitted.clear()
+    best, rows = bic_sweep(z, lengths, (2, 4), seed=0, progress=_quiet([]), fit_one=fit_one)
+    assert fitted == [2, 3, 4] and best.n_states == 4
+    assert "top of the range tried (4), which was not extended" in bic_range_note({"bic": rows, "n_states": 4})
+    assert bic_range_note({"bic": rows, "n_states": 3}) == ""      # a pick inside the range: no note
+
+
 def test_learn_reports_an_extended_range(phases, tmp_path):
     from lfd_nodes.jobs.learn import bic_range_note, format_summary
 

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from lfd_nodes.jobs.learn import DEFAULT_STATES_CAP
 from lfd_nodes.jobs.learn_pouring import PHMM_STATES, THETA, learn_pouring, segment_drinks
 from lfd_nodes.jobs.pouring import PHMM_EXECUTION, dataset_plan
 from lfd_nodes.learning.hmm import GaussianHMM
@@ -155,6 +156,12 @@ def test_learning_job_on_the_closed_loop_execution(execution, tmp_path):
     assert header["scaling"]["columns"] == header["features"]["columns"]
     # both models left-to-right (thesis Fig. 4.8); GMRa's forward variable on the wrench
     assert header["topology"] == "left_to_right" and header["gmra"]["forward_inputs"] == "wrench"
+    # the HMM's states by the shared BIC sweep (learn.bic_sweep), extended past the range's top as
+    # the ball-in-box learner's
+    hx = read_header(out / "hmm.npz")["extra"]
+    assert hx["provenance"]["config"]["states_cap"] == DEFAULT_STATES_CAP
+    assert [r["n_states"] for r in hx["bic"]][:3] == [2, 3, 4]
+    assert all(r["topology"] == "left_to_right" for r in hx["bic"]) and hx["n_states"] == hmm.n_states
     for m in (hmm, phmm):
         assert np.all(np.tril(m.transmat_, -1) < 1e-3) and m.startprob_[0] > 0.99
 

@@ -57,6 +57,7 @@ from pathlib import Path
 import numpy as np
 
 from lfd_nodes.eval.report import json_default
+from lfd_nodes.jobs.learn import bic_range_note
 from lfd_nodes.jobs.parallel import run_processes
 from lfd_nodes.eval import pouring as ev
 
@@ -322,6 +323,7 @@ def run_evaluation(dataset, results, *, parallel=2, command="", progress=print) 
         "dataset": str(dataset), "cap_s": cap_s, "trial_seed": TRIAL_SEED, "sets": sets,
         "learning": {"selected": hx["features"]["selected"], "mi_table": hx["selection"]["mi_table"],
                      "mifs_steps": hx["selection"]["steps"], "hmm_states": hx["n_states"], "bic": hx.get("bic"),
+                     "bic_range_note": bic_range_note(hx) if hx.get("bic") else "",
                      "phmm_states": px["n_states"], "theta": {k: px["theta"][k] for k in
                                                              ("components", "training", "correlation",
                                                               "design_condition_number", "ridge", "rest_s")},
@@ -460,6 +462,20 @@ def _figures(results, data, hx, px, hmm, phmm, sel_idx, outcomes, trials_dir, te
     return fig
 
 
+def _bic_states_tried(lr) -> str:
+    """`` over lo..hi`` (the numbers of states the sweep tried) and the learner's note on an extended
+    sweep or a pick at the top of the range (:func:`lfd_nodes.jobs.learn.bic_range_note`); a summary
+    written before the note was stored gets the top-of-range note from its rows."""
+    rows = lr.get("bic") or []
+    if not rows:
+        return ""
+    tried = [r["n_states"] for r in rows]
+    note = lr.get("bic_range_note")
+    if note is None:
+        note = bic_range_note({"bic": rows, "n_states": lr["hmm_states"]})
+    return f", {tried[0]}..{tried[-1]} tried{note}"
+
+
 def write_report(s, path) -> Path:
     L = []
     a = L.append
@@ -512,7 +528,7 @@ def write_report(s, path) -> Path:
     a(f"Both models {lr.get('topology', 'ergodic')}, learned at {lr.get('learning_rate_hz')} Hz; GMRa's forward "
       f"variable on the inputs '{lr.get('forward_inputs', 'all')}' (see `lfd_nodes/jobs/learn_pouring.py`, "
       f"'Topology' and 'Learning rate'). HMM: {lr['hmm_states']} states by BIC over the two train executions "
-      f"(the thesis: 5). PHMM: "
+      f"(the thesis: 5){_bic_states_tried(lr)}. PHMM: "
       f"{lr['phmm_states']} states on the four drinks of one execution, θ = {th['components']} averaged over the "
       f"{th['rest_s']} s of rest before each drink's onset; over the training drinks the two components correlate at "
       f"{th['correlation']:+.4f} (design condition number {th['design_condition_number']:.3g}): nearly collinear, "

@@ -352,27 +352,36 @@ def model_columns(dataset, selected):
     return np.hstack([dataset.inputs[:, list(selected)], dataset.outputs])
 
 
-def bic_sweep(z, lengths, n_states_range, *, seed, progress, tag="", extend_to=None):
+def bic_sweep(z, lengths, n_states_range, *, seed, progress, tag="", extend_to=None, fit_one=None):
     """Fit one HMM per number of states; returns (best model, rows as dicts).
 
     ``extend_to`` (int or None): when the lowest BIC lies at the top of a range with more than one
     number of states, the sweep goes on one state at a time until :data:`BIC_PATIENCE` numbers past
     the lowest are all higher, or ``extend_to`` is reached (module notes, "Numbers of states").
+    ``fit_one`` (callable or None): ``fit_one(n_states) -> (model, row)`` fits one model and scores it,
+    ``row`` a dict with ``n_states, log_likelihood, n_parameters, bic, converged`` and any more columns;
+    None: an ergodic :class:`GaussianHMM` by :func:`select_n_states_by_bic`. The pouring learner passes
+    its left-to-right fit here, so one sweep (and one extension rule) serves every rig.
     """
     lo, hi = n_states_range
     rows, best, best_bic = [], None, np.inf
 
+    def ergodic(n_states):
+        model, (row,) = select_n_states_by_bic(z, lengths, [n_states], random_state=seed, **HMM_SETTINGS)
+        return model, {"n_states": row.n_states, "log_likelihood": row.log_likelihood,
+                       "n_parameters": row.n_parameters, "bic": row.bic, "converged": row.converged}
+
     def fit(n_states):
         nonlocal best, best_bic
         t0 = time.monotonic()
-        model, (row,) = select_n_states_by_bic(z, lengths, [n_states], random_state=seed, **HMM_SETTINGS)
+        model, row = (fit_one or ergodic)(n_states)
         seconds = time.monotonic() - t0
-        rows.append({"n_states": row.n_states, "log_likelihood": row.log_likelihood, "n_parameters": row.n_parameters,
-                     "bic": row.bic, "converged": row.converged, "n_iter": int(model.n_iter_), "seconds": round(seconds, 3)})
-        progress(f"{tag}{n_states:3d} states: log-likelihood {row.log_likelihood:12.1f}  BIC {row.bic:12.1f}  "
-                 f"{model.n_iter_:3d} iterations{'' if row.converged else ' (not converged)'}  {seconds:6.1f} s")
-        if row.bic < best_bic:
-            best, best_bic = model, row.bic
+        row = dict(row, n_iter=int(model.n_iter_), seconds=round(seconds, 3))
+        rows.append(row)
+        progress(f"{tag}{n_states:3d} states: log-likelihood {row['log_likelihood']:12.1f}  BIC {row['bic']:12.1f}  "
+                 f"{model.n_iter_:3d} iterations{'' if row['converged'] else ' (not converged)'}  {seconds:6.1f} s")
+        if row["bic"] < best_bic:
+            best, best_bic = model, row["bic"]
 
     for n_states in range(lo, hi + 1):
         fit(n_states)
@@ -580,11 +589,16 @@ def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_ra
 
 # ----------------------------------------------------------------------------- command line
 def bic_range_note(report) -> str:
-    """``""``, or why the states tried go past the range asked for (an extended sweep)."""
+    """``""``, or why the states tried go past the range asked for (an extended sweep), or that the
+    pick is the top of a range that was not extended (the curve may fall further: the pick is the
+    range's, not the criterion's; module notes, "Numbers of states"). ``report``: a learner's report
+    or a model header's extra (``bic`` rows, ``n_states``, ``provenance.config``)."""
     cfg = (report.get("provenance") or {}).get("config") or {}
     asked = cfg.get("n_states_range")
     tried = report["bic"][-1]["n_states"]
     if not asked or tried <= asked[1]:
+        if len(report["bic"]) > 1 and report["n_states"] == tried:
+            return f"; the lowest BIC is at the top of the range tried ({tried}), which was not extended"
         return ""
     note = f", extended from {asked[0]}..{asked[1]}: its lowest BIC was at {asked[1]}"
     if report["n_states"] == tried and tried == cfg.get("states_cap"):

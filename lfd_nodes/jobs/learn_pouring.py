@@ -19,7 +19,9 @@ Steps (:func:`learn_pouring`):
    before and after it: the idle tail of an execution after its last
    drink, up to 30 s at the cap, would otherwise make the rest state so
    sure of itself that GMRa never leaves it; a reproduction is one drink
-   from rest), states by BIC (:func:`left_to_right_bic_sweep`).
+   from rest), states by BIC (:func:`lfd_nodes.jobs.learn.bic_sweep` with
+   :func:`left_to_right_row`: the same sweep, and the same extension past
+   the range's top, as the ball-in-box learner; "Numbers of states" below).
    ``hmm_sequences="executions"`` (``--hmm-sequences executions``) trains
    it on each execution instead, from its first drink's padded start to
    its last drink's padded end (see "Whole executions" below).
@@ -78,6 +80,14 @@ stores the correlation of the two components over the training drinks and
 the condition number of the standardised ``[θ 1]`` design, so the choice
 is visible; a θ off the training line (a bottle whose lever differs) then
 moves the means by the average of the two components' predictions.
+Dropping one of the two instead (measured offline, session 23, on
+``data/pouring/s22``, the in-process loop over the job's eleven plan
+fills): θ = [T_x] alone poured 100.4, 86.3, 89.9, 89.1 (query), 97.2,
+90.6, 91.8 (inside), 82.3, 141.3 (outside), 21.6, 16.1 ml (1.5 l), first
+state slope 0.987; θ = [F_z] alone 101.9, 92.5, 93.5, 93.9, 97.0, 93.0,
+95.3, 90.3, 147.0, 27.8, 0 ml — inside the range what [F_z, T_x] pours
+(README), and neither brings the 1.5 l bottle nearer 100 ml, so the
+thesis's pair stays.
 
 How large a ridge (session 4, 0.05 → 0.01). A ridge does not only split
 the effect: it SHRINKS ``W_j``, so every state's mean follows θ less than
@@ -146,8 +156,8 @@ path, so the quick tilt and the quick return get states of their own; only
 the samples' order and q are used, no phase label), π on the first state,
 transitions only to the state itself or the next. The HMM's number of
 states is chosen by BIC over left-to-right fits
-(:func:`left_to_right_bic_sweep`, free parameters counted as
-:func:`left_to_right_parameters`); the PHMM has :data:`PHMM_STATES` states.
+(:func:`lfd_nodes.jobs.learn.bic_sweep` with :func:`left_to_right_row`, free
+parameters counted as :func:`left_to_right_parameters`); the PHMM has :data:`PHMM_STATES` states.
 GMRa's forward variable sees the selected wrench only
 (:data:`FORWARD_INPUTS` ``"wrench"``, header ``gmra.forward_inputs``,
 :class:`lfd_nodes.control.next_position.PerceptionGMRa`) while Eq. (4.11)
@@ -212,7 +222,7 @@ import numpy as np
 from lfd_nodes import __version__
 from lfd_nodes.bag.dataset import DatasetError, load_dataset
 from lfd_nodes.bag.metadata import config_hash, git_sha
-from lfd_nodes.jobs.learn import HMM_SETTINGS, _selection_tables, bic_sweep, standardise
+from lfd_nodes.jobs.learn import DEFAULT_STATES_CAP, HMM_SETTINGS, _selection_tables, bic_sweep, standardise
 from lfd_nodes.learning.errors import LearningError
 from lfd_nodes.learning.errors import ConvergenceWarning
 from lfd_nodes.learning.hmm import GaussianHMM, left_to_right_init
@@ -221,7 +231,7 @@ from lfd_nodes.learning.phmm import ParametricHMM
 from lfd_nodes.learning.selection import mifs_u
 
 DEFAULT_RATE_HZ = 5.0     # module docstring: "Learning rate"
-DEFAULT_STATES = (2, 10)   # left-to-right BIC at 5 Hz: interior minimum at 8 (README)
+DEFAULT_STATES = (2, 10)   # the BIC sweep's range; extended past its top as in learn.py ("Numbers of states")
 PHMM_STATES = 4            # thesis §4.4.2.1, Fig. 4.8: 3; 4 since session 3 (module docstring: "Topology")
 TOPOLOGY = "left_to_right"   # both models (module docstring: "Topology")
 FORWARD_INPUTS = "wrench"    # GMRa's forward variable on the perceptions only (module docstring: "Topology")
@@ -327,25 +337,15 @@ def fit_left_to_right(z, lengths, n_states, *, q_columns, seed) -> GaussianHMM:
         return hmm.fit(z, lengths, init=False)
 
 
-def left_to_right_bic_sweep(z, lengths, n_states_range, *, q_columns, seed, progress):
-    """:func:`lfd_nodes.jobs.learn.bic_sweep` for left-to-right HMMs (BIC with
-    :func:`left_to_right_parameters`); returns (best model, rows as dicts)."""
-    lo, hi = n_states_range
-    rows, best, best_bic = [], None, np.inf
-    for n_states in range(lo, hi + 1):
-        t0 = time.monotonic()
-        model = fit_left_to_right(z, lengths, n_states, q_columns=q_columns, seed=seed)
-        ll = float(model.score(z, lengths))
-        n_p = left_to_right_parameters(n_states, z.shape[1])
-        bic = -2.0 * ll + n_p * math.log(z.shape[0])
-        rows.append({"n_states": n_states, "log_likelihood": ll, "n_parameters": n_p, "bic": bic,
-                     "converged": bool(model.converged_), "n_iter": int(model.n_iter_),
-                     "seconds": round(time.monotonic() - t0, 3), "topology": "left_to_right"})
-        progress(f"{n_states:3d} states (left-to-right): log-likelihood {ll:12.1f}  BIC {bic:12.1f}  "
-                 f"{model.n_iter_:3d} iterations")
-        if bic < best_bic:
-            best, best_bic = model, bic
-    return best, rows
+def left_to_right_row(z, lengths, n_states, *, q_columns, seed):
+    """One left-to-right fit and its BIC row, for :func:`lfd_nodes.jobs.learn.bic_sweep`'s
+    ``fit_one``: (model, row) with the free parameters counted by :func:`left_to_right_parameters`."""
+    model = fit_left_to_right(z, lengths, n_states, q_columns=q_columns, seed=seed)
+    ll = float(model.score(z, lengths))
+    n_p = left_to_right_parameters(n_states, z.shape[1])
+    return model, {"n_states": n_states, "log_likelihood": ll, "n_parameters": n_p,
+                   "bic": -2.0 * ll + n_p * math.log(z.shape[0]), "converged": bool(model.converged_),
+                   "topology": "left_to_right"}
 
 
 def moving_joints(q, min_range_deg: float = MOVING_JOINT_DEG) -> list:
@@ -403,8 +403,11 @@ def rest_state_slope(phmm, thetas, input_columns, mean, scale) -> dict:
 
 def learn_pouring(dataset_folder, out_dir, *, rate_hz=DEFAULT_RATE_HZ, n_states_range=DEFAULT_STATES,
                   k=3, seed=0, phmm_states=PHMM_STATES, ridge=PHMM_RIDGE, topology=TOPOLOGY,
-                  hmm_sequences="drinks", progress=print) -> dict:
+                  hmm_sequences="drinks", states_cap=DEFAULT_STATES_CAP, progress=print) -> dict:
     """Learn both models from ``dataset_folder`` into ``out_dir`` (see the module docstring).
+
+    ``states_cap``: when the HMM's lowest BIC lies at the top of ``n_states_range``, the sweep goes on
+    up to this many states (:func:`lfd_nodes.jobs.learn.bic_sweep`); None or 0 keeps to the range.
 
     Returns a report dict (the two headers' main facts and the model paths).
     """
@@ -480,14 +483,13 @@ def learn_pouring(dataset_folder, out_dir, *, rate_hz=DEFAULT_RATE_HZ, n_states_
     X, lengths = _stack(data, selected, hmm_ranges, jidx)
     z, mean, scale = standardise(X)
     jcols = list(range(len(selected), len(selected) + len(jidx)))      # q(t) columns
-    if topology == "left_to_right":
-        hmm, bic_rows = left_to_right_bic_sweep(z, lengths, tuple(n_states_range), q_columns=jcols, seed=seed,
-                                                progress=progress)
-    else:
-        hmm, bic_rows = bic_sweep(z, lengths, tuple(n_states_range), seed=seed, progress=progress)
+    fit_one = ((lambda n: left_to_right_row(z, lengths, n, q_columns=jcols, seed=seed))
+               if topology == "left_to_right" else None)
+    hmm, bic_rows = bic_sweep(z, lengths, tuple(n_states_range), seed=seed, progress=progress,
+                              extend_to=states_cap or None, fit_one=fit_one)
     progress(f"HMM: BIC pick {hmm.n_states} states")
     config = {"dataset": str(folder), "rate_hz": data.rate_hz, "n_states_range": list(n_states_range),
-              "k": k, "seed": seed, "hmm": HMM_SETTINGS}
+              "states_cap": states_cap or None, "k": k, "seed": seed, "hmm": HMM_SETTINGS}
     out_dir.mkdir(parents=True, exist_ok=True)
     hmm_path = out_dir / "hmm.npz"
     hmm_extra = dict(common, model="hmm", n_states=int(hmm.n_states), bic=bic_rows,
@@ -515,7 +517,7 @@ def learn_pouring(dataset_folder, out_dir, *, rate_hz=DEFAULT_RATE_HZ, n_states_
                          tol=HMM_SETTINGS["tol"], n_init=HMM_SETTINGS["n_init"]).fit(zp, thetas, lengths_p, init=init)
     rest_fit = rest_state_slope(phmm, thetas, [features["selected"].index(c) if c in features["selected"]
                                                   else None for c in THETA], mean, scale)
-    corr = float(np.corrcoef(thetas.T)[0, 1]) if len(thetas) > 2 else float("nan")
+    corr = float(np.corrcoef(thetas.T)[0, 1]) if len(thetas) > 2 and thetas.shape[1] == 2 else float("nan")
     psi = np.hstack([(thetas - thetas.mean(0)) / np.where(thetas.std(0) > 0, thetas.std(0), 1.0),
                      np.ones((len(thetas), 1))])
     cond = float(np.linalg.cond(psi.T @ psi))
@@ -556,6 +558,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out-dir", type=Path, default=None, help="default models/pouring/<dataset name>")
     ap.add_argument("--rate", type=float, default=DEFAULT_RATE_HZ, help="learning rate, Hz")
     ap.add_argument("--states", default=f"{DEFAULT_STATES[0]}-{DEFAULT_STATES[1]}", help="HMM BIC range lo-hi")
+    ap.add_argument("--states-cap", type=int, default=DEFAULT_STATES_CAP,
+                    help="extend the BIC sweep up to this many states when its lowest BIC is at the "
+                         "range's top (0: keep to the range)")
     ap.add_argument("--k", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--hmm-sequences", choices=("drinks", "executions"), default="drinks",
@@ -565,7 +570,7 @@ def main(argv=None) -> int:
     try:
         lo, hi = (int(x) for x in a.states.split("-"))
         report = learn_pouring(a.dataset, out, rate_hz=a.rate, n_states_range=(lo, hi), k=a.k, seed=a.seed,
-                               hmm_sequences=a.hmm_sequences)
+                               hmm_sequences=a.hmm_sequences, states_cap=a.states_cap)
     except (DatasetError, LearningError, ValueError) as e:
         print(f"learn_pouring: {e}", file=sys.stderr)
         return 1

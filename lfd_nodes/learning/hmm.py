@@ -33,6 +33,15 @@ Robustness choices
 * ``min_transition`` floors every transition probability (then rows are
   renormalised) so that a transition never seen in training does not make
   a reproduction impossible; set it to 0 for the exact Baum–Welch update.
+  It does not floor a structural zero, an entry of ``π`` or ``A`` that is
+  exactly 0 in the parameters EM starts from (the left-to-right start of
+  :func:`left_to_right_init`; the k-means start has none): Baum–Welch's
+  ``ξ`` of such a transition is 0, so the exact update keeps it 0, while a
+  floored one can grow under EM into a transition the topology forbids.
+  Measured before this rule (2026-12-21): a 14-state left-to-right fit of
+  the pouring test's execution grew a backward transition to 0.017, and
+  the pouring HMM learned on ``data/pouring/s22`` skips of up to 0.05 (1 → 5).
+  GMRa applies its own floor at reproduction (:class:`~lfd_nodes.learning.gmr.GMRa`).
 * Non-finite input raises :class:`LearningError` naming the sample index.
 """
 
@@ -322,9 +331,13 @@ def viterbi(log_frame: np.ndarray, lengths: np.ndarray, startprob: np.ndarray, t
 # ---------------------------------------------------------------------------
 # The estimator
 # ---------------------------------------------------------------------------
-def _normalize_rows(mat: np.ndarray, floor: float) -> np.ndarray:
+def _normalize_rows(mat: np.ndarray, floor: float, keep_zero=None) -> np.ndarray:
+    """Rows of ``mat`` floored at ``floor`` (but the entries ``keep_zero`` marks, which stay 0) and
+    renormalised to sum to 1."""
     if floor > 0:
         mat = np.maximum(mat, floor)
+    if keep_zero is not None:
+        mat = np.where(keep_zero, 0.0, mat)
     return mat / mat.sum(axis=-1, keepdims=True)
 
 
@@ -332,15 +345,20 @@ def update_transitions(est, lengths, gamma, xi_sum) -> None:
     """M-step for ``π`` and ``a_ij`` (thesis §4.3.1), in place on ``est``.
 
     ``π_i = Σ_m γ_1^m(i) / M`` and ``a_ij = Σ ξ_t(i,j) / Σ_j Σ ξ_t(i,j)``;
-    a state that lost its data keeps its old row; then every entry is
-    floored at ``est.min_transition`` and rows renormalised.
+    a state that lost its data keeps its old row; then every entry but the
+    structural zeros is floored at ``est.min_transition`` and rows
+    renormalised. A structural zero is an entry that is exactly 0 in the
+    parameters the step starts from (the left-to-right start of
+    :func:`left_to_right_init`, or one set by hand): its ``ξ`` is 0, so the
+    exact update keeps it 0, and it stays 0 (module notes, "Robustness choices").
     """
     starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
-    est.startprob_ = _normalize_rows(gamma[starts].sum(axis=0), est.min_transition)
+    est.startprob_ = _normalize_rows(gamma[starts].sum(axis=0), est.min_transition,
+                                     keep_zero=np.asarray(est.startprob_) == 0)
     rows = xi_sum.sum(axis=1)
     lost = rows <= 1e-12 * gamma.shape[0]
     trans = np.where(lost[:, None], est.transmat_, xi_sum / np.where(lost, 1.0, rows)[:, None])
-    est.transmat_ = _normalize_rows(trans, est.min_transition)
+    est.transmat_ = _normalize_rows(trans, est.min_transition, keep_zero=np.asarray(est.transmat_) == 0)
 
 
 def baum_welch(est, X, lengths, e_step, m_step):
@@ -606,9 +624,10 @@ def left_to_right_init(X, lengths, n_states: int, *, progress=None, reg_covar: f
     ``i`` starts as the Gaussian of the i-th runs pooled over the sequences,
     ``π = e_0``, and ``a_ii = 1 - 1/L``, ``a_i,i+1 = 1/L`` with ``L`` the mean
     run length (the last state absorbing); every other transition is 0.
-    Baum-Welch keeps a zero transition zero (its ``ξ`` is 0), so the fitted
-    model stays left-to-right up to the ``min_transition`` floor of the
-    M-step. Only the order of the samples in time is used: nothing says
+    Baum-Welch keeps a zero transition zero (its ``ξ`` is 0), and the M-step's
+    ``min_transition`` floor leaves these structural zeros alone
+    (:func:`update_transitions`), so the fitted model stays left-to-right:
+    each state goes only to itself or the next. Only the order of the samples in time is used: nothing says
     what a phase is.
 
     Returns
