@@ -168,6 +168,30 @@ the load leaving the bottle — Fz and Tx rising, the thesis's θ
 components — is what tells the pour is over, and is what the person's
 100 ml is in the robot's senses.
 
+Numbers of states (session 23)
+------------------------------
+The sweep is :func:`lfd_nodes.jobs.learn.bic_sweep`, the ball-in-box
+learner's, with this module's left-to-right fit: over
+:data:`DEFAULT_STATES` = 2..10, and past 10 up to
+:data:`lfd_nodes.jobs.learn.DEFAULT_STATES_CAP` = 20 when the lowest BIC is
+at 10 (its module notes, "Numbers of states"; ``--states-cap 0`` keeps to
+the range); the report says when the pick is at the top of the range tried.
+Until session 22 the M-step floored every transition, the zeros of the
+left-to-right start too, and EM grew skips (1 → 5 at 0.047 on
+``data/pouring/s22``) and, with more states, backward moves from that
+floor: the "left-to-right" models were not, their BIC curve was ragged
+(its log-likelihood fell from 11 to 12 states) and its lowest value lay at
+the range's top, 10. Since :func:`lfd_nodes.learning.hmm.update_transitions`
+keeps structural zeros, the same data give an interior minimum at 9 states
+(BIC 1116.2, 1104.2, 1178.8 at 8, 9, 10); measured offline
+(:mod:`lfd_nodes.eval.pouring_offline`, the job's eleven plan fills) the
+PHMM poured what it poured before to ≤ 0.01 ml and the 9-state HMM 170.5,
+124.1, 32.1, 0.6 (query), 172.1, 94.5, 4.1 (inside), 0, 0 (outside), 0,
+25.4 ml (1.5 l) — the pattern of the 10-state model (README, "Where the
+HMM's pour ends"). The floored fit extended by the rule would have picked
+15 states and held the bottle tilted (63–82°) to the cap from 7 of the 11
+starts (offline, the same loop).
+
 Whole executions (session 5, measured offline, not adopted)
 -----------------------------------------------------------
 The thesis's HMM "covers the beginning and the end of all the executions"
