@@ -1,14 +1,24 @@
 #!/usr/bin/env bash
-# Learn a model from a dataset folder of demonstration bags.
-#   scripts/learn.sh <rig> <dataset> [--out models/<rig>/<name>.npz] [--rate HZ] [--states 2:10] [--states-cap 20]
-#                    [--selection mifs_u|threshold] [--k 3] [--phi 0.4] [--seed 0] [--no-sensitivity]
-# Prints one line per fitted number of states, then the selected inputs with
-# their mutual information, the BIC pick and the model path. Paths are
-# relative to the current folder; the default model goes to models/ in the checkout.
+# Learn models from a dataset folder of demonstration bags; each rig has its learner.
+#   scripts/learn.sh ball_in_box <dataset> [--out models/ball_in_box/<name>.npz] [--rate HZ] [--states 2:10]
+#                    [--states-cap 20] [--selection mifs_u|threshold] [--k 3] [--phi 0.4] [--seed 0]
+#                    [--no-sensitivity]                          (also the arm rig; lfd_nodes.jobs.learn)
+#   scripts/learn.sh pouring <dataset> [--out-dir models/pouring/<name>] [--rate 5] [--states 2-10]
+#                    [--states-cap 20] [--k 3] [--seed 0] [--hmm-sequences drinks|executions]
+#                                                                (hmm.npz + phmm.npz; lfd_nodes.jobs.learn_pouring)
+#   scripts/learn.sh table_assembly <dataset> [--out models/table_assembly/<name>] [--rate HZ]
+#                    [--components 5] [--phi 0.4] [--seed 0]     (one .npz per variant; lfd_nodes.jobs.learn_table)
+# Each prints its progress (one line per fitted number of states or model), the selected inputs and
+# where the models went. Paths are relative to the current folder; by default the models go to
+# models/<rig>/ in the checkout.
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/env.sh"
 if [[ $# -lt 2 && "${1:-}" != "-h" && "${1:-}" != "--help" ]]; then
   echo "usage: scripts/learn.sh <rig> <dataset folder> [options]   (--help for the options)" >&2
   exit 2
 fi
-exec "$LFD_PY" -m lfd_nodes.jobs.learn "$@"
+case "$1" in
+  pouring) shift; exec "$LFD_PY" -m lfd_nodes.jobs.learn_pouring "$@" ;;
+  table_assembly) shift; dataset="$1"; shift; exec "$LFD_PY" -m lfd_nodes.jobs.learn_table --dataset "$dataset" "$@" ;;
+  *) exec "$LFD_PY" -m lfd_nodes.jobs.learn "$@" ;;
+esac

@@ -224,8 +224,13 @@ def test_bad_settings_and_datasets_fail_clearly(phases, tmp_path, capsys):
         learn(phases, tmp_path / "x.npz", rig="ball_in_box", output_kind="velocity", selection="pca", progress=_quiet([]))
     with pytest.raises(LearnError, match="k 7"):
         learn(phases, tmp_path / "x.npz", rig="ball_in_box", output_kind="velocity", k=7, progress=_quiet([]))
-    with pytest.raises(DatasetError, match="'ball_in_box' demonstration in a dataset learned for rig 'pouring'"):
-        learn(phases, tmp_path / "x.npz", rig="pouring", progress=_quiet([]))
+    with pytest.raises(DatasetError, match="'ball_in_box' demonstration in a dataset learned for rig 'arm'"):
+        learn(phases, tmp_path / "x.npz", rig="arm", progress=_quiet([]))
+    # the rigs with learners of their own are sent there by name, and nothing is written
+    for rig, module in (("pouring", "learn_pouring"), ("table_assembly", "learn_table")):
+        with pytest.raises(LearnError, match=f"has its own learner: scripts/learn.sh {rig} .*{module}"):
+            learn(phases, tmp_path / "x.npz", rig=rig, progress=_quiet([]))
+    assert not (tmp_path / "x.npz").exists()
     still = tmp_path / "still"
     still.mkdir()
     wrench, vel, q = phase_demo(np.random.default_rng(0))
@@ -323,3 +328,18 @@ def test_learn_reports_an_extended_range(phases, tmp_path):
     with pytest.raises(LearnError, match="states_cap"):
         learn(phases, tmp_path / "y.npz", rig="ball_in_box", n_states_range=(2, 3), states_cap=0,
               sensitivity=False, progress=_quiet([]))
+
+
+def test_learn_script_sends_each_rig_to_its_learner(tmp_path):
+    """scripts/learn.sh <rig>: ball_in_box to lfd_nodes.jobs.learn, pouring to learn_pouring,
+    table_assembly to learn_table; each names itself in its error and exits 1."""
+    import subprocess
+
+    from lfd_nodes.launch import ROOT
+
+    missing = str(tmp_path / "no_such_dataset")
+    for rig, who in (("ball_in_box", "learn:"), ("pouring", "learn_pouring:"), ("table_assembly", "learn_table:")):
+        r = subprocess.run([str(ROOT / "scripts" / "learn.sh"), rig, missing], capture_output=True, text=True,
+                           timeout=120)
+        assert r.returncode == 1 and r.stderr.startswith(who) and "no_such_dataset" in r.stderr, (rig, r.stderr)
+    assert not any(tmp_path.iterdir())

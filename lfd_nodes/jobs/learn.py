@@ -159,6 +159,17 @@ MODEL_FORMAT = "lfd_nodes.learned_hmm"
 MODEL_FORMAT_VERSION = 1
 
 
+#: Rigs whose models this learner does not make, and the command that makes them. CHOICE: this
+#: module learns the HMM of joint commands (the ball-in-box framework, thesis §4.3); the pouring
+#: rig's models (an HMM and a PHMM on q(t+1), §4.4) and the table's (a PGMM with stiffness, §5)
+#: have their own learners, and ``scripts/learn.sh`` sends those rigs there. A model of the wrong
+#: kind for a rig is refused here rather than written, since no controller mode of that rig reads it.
+OWN_LEARNERS = {
+    "pouring": "scripts/learn.sh pouring <dataset> (lfd_nodes.jobs.learn_pouring: the HMM and the PHMM)",
+    "table_assembly": "scripts/learn.sh table_assembly <dataset> (lfd_nodes.jobs.learn_table: the PGMMs)",
+}
+
+
 class LearnError(LearningError):
     """The learning job cannot run with these settings (bad range, selection, path...)."""
 
@@ -484,6 +495,8 @@ def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_ra
     LearningError
         Bad settings or a fit that fails.
     """
+    if rig in OWN_LEARNERS:
+        raise LearnError(f"rig {rig!r} has its own learner: {OWN_LEARNERS[rig]}")
     n_states_range = parse_states(n_states_range)
     check_settings(rate_hz, selection, k, phi, output_cutoff_hz, output_kind, pose_lead_s, rate_window_s)
     if states_cap is not None and not (isinstance(states_cap, int) and states_cap >= 1):

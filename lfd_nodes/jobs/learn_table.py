@@ -395,7 +395,7 @@ def _fmt(v):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--dataset", required=True, type=Path)
-    ap.add_argument("--out", required=True, type=Path)
+    ap.add_argument("--out", type=Path, default=None, help="models folder (default models/table_assembly/<dataset name>)")
     ap.add_argument("--rate", type=float, default=DEFAULT_RATE_HZ)
     ap.add_argument("--components", type=int, default=N_COMPONENTS)
     ap.add_argument("--wrench-floor", type=float, default=WRENCH_FLOOR_NM,
@@ -404,6 +404,10 @@ def main(argv=None) -> int:
     ap.add_argument("--phi", type=float, default=PHI)
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args(argv)
+    if a.out is None:
+        from lfd_nodes.launch import ROOT
+
+        a.out = ROOT / "models" / "table_assembly" / a.dataset.resolve().name
     try:
         learn_table(a.dataset, a.out, rate_hz=a.rate, n_components=a.components, phi=a.phi, seed=a.seed,
                     n_init=a.n_init, wrench_floor_nm=a.wrench_floor)

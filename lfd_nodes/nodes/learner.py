@@ -69,7 +69,8 @@ class LearnerParams:
 def validate_params(raw: dict) -> LearnerParams:
     """Parameters → :class:`LearnerParams`; raises ValueError naming the key and the value."""
     if not raw["rig"]:
-        raise ValueError("rig '' must name a rig (ball_in_box, pouring, ...)")
+        raise ValueError("rig '' must name a rig (ball_in_box or arm; pouring and table_assembly have "
+                         "their own learners, scripts/learn.sh)")
     try:
         rate_hz = float(raw["rate_hz"])
         phi = float(raw["phi"])
