@@ -343,3 +343,12 @@ def test_learn_script_sends_each_rig_to_its_learner(tmp_path):
                            timeout=120)
         assert r.returncode == 1 and r.stderr.startswith(who) and "no_such_dataset" in r.stderr, (rig, r.stderr)
     assert not any(tmp_path.iterdir())
+
+
+def test_table_learner_refuses_another_rigs_bags_by_name(phases):
+    # a ball-in-box dataset handed to the table learner: the rig is named before any missing topic
+    from lfd_nodes.jobs.learn_table import load_table_dataset
+
+    with pytest.raises(DatasetError, match="a 'ball_in_box' demonstration in a dataset learned for rig "
+                                           "'table_assembly'"):
+        load_table_dataset(phases)

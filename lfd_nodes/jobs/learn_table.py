@@ -228,6 +228,8 @@ def load_table_dataset(folder, *, rate_hz=DEFAULT_RATE_HZ, split="train", fk=Non
     for path in paths:
         bag = open_bag(path)
         meta = read_demo_metadata(bag)
+        if meta.rig != "table_assembly":      # as lfd_nodes.bag.dataset.load_dataset: by name, before any topic
+            raise DatasetError(f"{path}: a {meta.rig!r} demonstration in a dataset learned for rig 'table_assembly'")
         if split is not None and meta.split != split:
             continue
         topics = list(bag.topics)
