@@ -1,7 +1,7 @@
 """Would a novelty guard keep the table-assembly robot compliant in the unseen situations?
 
-A diagnostic, not part of the controller (issue 7, session 5; README,
-table-assembly results). For one learned ``ImpedanceModel`` it measures,
+A diagnostic, not part of the controller (issue 7, session 5;
+docs/results_table_assembly.md). For one learned ``ImpedanceModel`` it measures,
 per component, the product-Gaussian Mahalanobis distance d² (Eq. (5.1)
 product of the frames' Gaussians) of the training samples that component
 owns (h > 0.5), and takes its 99.9th percentile as that component's

@@ -1,5 +1,5 @@
-"""What does vision alone tell a table-assembly model? (issue 7, session 21; README, "What vision
-alone sees in the unseen situations").
+"""What does vision alone tell a table-assembly model? (issue 7, session 21;
+docs/results_table_assembly.md, "What vision alone sees in the unseen situations").
 
 A diagnostic, not a target. For each model with a leg frame (``full``, ``leg_only``) and each of
 its trial bags it prints:

@@ -12,7 +12,7 @@ from lfd_nodes.sim import make_rig
 def check():
     result, _ = calibrated("ball_in_box")
     out = run_compensation_check(result.calibration, seed=1, motion_s=6.0)
-    for row in figure_rows(out):              # shown with pytest -s; quoted by the README
+    for row in figure_rows(out):              # shown with pytest -s; bench/bench_compensation.py prints the same rows
         print(" | ".join(str(x) for x in row))
     return out
 

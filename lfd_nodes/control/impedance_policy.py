@@ -31,7 +31,7 @@ Frames (``N_P = 2``, §5.3.1) — :func:`frames_for`:
   (§5.3.2, Fig. 5.7b) is far from every stiff component in its frame —
   but Eq. (5.2) normalises the influences, and when the compliant
   components are farther still the nearest stiff one wins anyway (measured
-  in session 5: README, table-assembly results). Hence the leg-frame gate
+  in session 5: docs/results_table_assembly.md). Hence the leg-frame gate
   below.
 
 The leg-frame gate (CHOICE, beyond the thesis; :meth:`ImpedanceModel.influences`).

@@ -15,8 +15,8 @@ fed the compensated wrench and the measured joints of the same tick
 it returns None) applied ``command_delay_ticks`` later, as in lockstep
 (DESIGN.md §3). It is NOT the evaluation: every reported trial runs
 through the graph (:mod:`lfd_nodes.jobs.evaluate_pouring`);
-:func:`run_offline_pouring` was checked against graph trials (README,
-pouring section). Its sibling for ball-in-box is :mod:`lfd_nodes.eval.offline`.
+:func:`run_offline_pouring` was checked against graph trials (docs/pouring.md,
+"In-process loop"). Its sibling for ball-in-box is :mod:`lfd_nodes.eval.offline`.
 """
 from __future__ import annotations
 

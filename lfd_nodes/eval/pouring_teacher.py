@@ -6,8 +6,8 @@ For each profile and seed one complete execution (four drinks from the full
 1 l bottle) through :func:`lfd_nodes.teachers.pouring.run_pouring_execution`
 on unit 1 of the rig; prints ml per drink, the spill and the execution's
 length, then mean, std and range over every drink. This is how the person
-was tuned before the dataset was recorded through the graph (README,
-pouring section).
+was tuned before the dataset was recorded through the graph
+(docs/pouring.md, "The person").
 """
 from __future__ import annotations
 

@@ -34,7 +34,7 @@ ml, error, and the states its forward variable went through with the ml
 poured at each first entry, :func:`state_analysis`) and plots ml against d²
 (``first_state.png``); a table gives the HMM's states in physical units,
 each state's load read as ml in the bottle, so a pour's end can be read
-against the states' load bands (README, pouring results, says what that
+against the states' load bands (docs/pouring.md says what that
 showed). ``--report-only [--results DIR]`` re-renders ``report.md`` and that
 figure from ``summary.json`` (no trial is run), adding the state analysis
 from the results' models and trial bags where the summary lacks it.

@@ -86,7 +86,7 @@ fills): θ = [T_x] alone poured 100.4, 86.3, 89.9, 89.1 (query), 97.2,
 90.6, 91.8 (inside), 82.3, 141.3 (outside), 21.6, 16.1 ml (1.5 l), first
 state slope 0.987; θ = [F_z] alone 101.9, 92.5, 93.5, 93.9, 97.0, 93.0,
 95.3, 90.3, 147.0, 27.8, 0 ml — inside the range what [F_z, T_x] pours
-(README), and neither brings the 1.5 l bottle nearer 100 ml, so the
+(docs/pouring.md), and neither brings the 1.5 l bottle nearer 100 ml, so the
 thesis's pair stays.
 
 How large a ridge (session 4, 0.05 → 0.01). A ridge does not only split
@@ -143,7 +143,7 @@ ticks, :data:`DEFAULT_RATE_HZ`; still above 2× the 0–1 Hz band of the
 person's handle motion) the same phases take 5× fewer steps, the
 transitions out of a state are 5× likelier per step, and the measured
 offline reproductions (:mod:`lfd_nodes.eval.pouring_offline`) returned the
-bottle in every inside-range drink (README, pouring section).
+bottle in every inside-range drink (docs/pouring.md).
 
 Topology (session 3, thesis Fig. 4.8)
 -------------------------------------
@@ -187,7 +187,7 @@ keeps structural zeros, the same data give an interior minimum at 9 states
 (:mod:`lfd_nodes.eval.pouring_offline`, the job's eleven plan fills) the
 PHMM poured what it poured before to ≤ 0.01 ml and the 9-state HMM 170.5,
 124.1, 32.1, 0.6 (query), 172.1, 94.5, 4.1 (inside), 0, 0 (outside), 0,
-25.4 ml (1.5 l) — the pattern of the 10-state model (README, "Where the
+25.4 ml (1.5 l) — the pattern of the 10-state model (docs/pouring.md, "Where the
 HMM's pour ends"). The floored fit extended by the rule would have picked
 15 states and held the bottle tilted (63–82°) to the cap from 7 of the 11
 starts (offline, the same loop).

@@ -48,7 +48,7 @@ TIME_CAP_S = 90.0         # s of sim time per execution (a careful execution tak
 # execution its own seeded draw of delays, speeds, flows and idea of
 # "100 ml") keep the human variability without the brisk/novice outliers
 # (measured in-process, 3 seeds each: careful 92.5-105.0 ml, brisk 82.6-108.2,
-# novice 85.2-112.9; see the README's pouring section).
+# novice 85.2-112.9; see docs/pouring.md).
 PROFILES = ("careful", "careful", "careful")
 PHMM_EXECUTION = 0        # the single execution the PHMM trains on
 
