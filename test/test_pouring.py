@@ -176,6 +176,9 @@ def test_hmm_on_whole_executions(execution, tmp_path):
     assert training["sequences"] == "executions" and len(training["lengths"]) == 2
     drinks = read_header(tmp_path / "m" / "phmm.npz")["extra"]["training"]
     assert drinks["sequences"] == "drinks" and drinks["n_drinks"] == 2
+    with pytest.raises(ValueError, match="states_cap -1 must be an int >= 0"):
+        learn_pouring(data, tmp_path / "x", rate_hz=25.0, n_states_range=(2, 3), states_cap=-1,
+                      progress=lambda s: None)
     with pytest.raises(ValueError, match="hmm_sequences"):
         learn_pouring(data, tmp_path / "x", rate_hz=25.0, n_states_range=(2, 3), hmm_sequences="days",
                       progress=lambda s: None)

@@ -463,7 +463,7 @@ def _figures(results, data, hx, px, hmm, phmm, sel_idx, outcomes, trials_dir, te
 
 
 def _bic_states_tried(lr) -> str:
-    """`` over lo..hi`` (the numbers of states the sweep tried) and the learner's note on an extended
+    """``, lo..hi tried`` (the numbers of states the sweep tried) and the learner's note on an extended
     sweep or a pick at the top of the range (:func:`lfd_nodes.jobs.learn.bic_range_note`); a summary
     written before the note was stored gets the top-of-range note from its rows."""
     rows = lr.get("bic") or []

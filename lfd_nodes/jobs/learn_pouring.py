@@ -435,6 +435,8 @@ def learn_pouring(dataset_folder, out_dir, *, rate_hz=DEFAULT_RATE_HZ, n_states_
 
     Returns a report dict (the two headers' main facts and the model paths).
     """
+    if states_cap is not None and (isinstance(states_cap, bool) or not isinstance(states_cap, int) or states_cap < 0):
+        raise ValueError(f"states_cap {states_cap!r} must be an int >= 0 (0 or None: keep to the range)")
     folder, out_dir = Path(dataset_folder), Path(out_dir)
     t_start = time.monotonic()
     data = load_dataset(folder, split="train", rate_hz=rate_hz, rig="pouring")
