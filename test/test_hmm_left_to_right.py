@@ -118,3 +118,52 @@ def test_fit_keeps_structural_zeros_under_the_floor():
     # an ergodic start has no zeros, so the floor still holds every entry above 0
     erg = GaussianHMM(n_states=3, reg_covar=1e-3, min_transition=1e-6, max_iter=50, random_state=0).fit(X, lengths)
     assert np.all(erg.transmat_ >= 1e-6 / 2)
+
+
+def _log_space_reference(log_frame, startprob, transmat):
+    """log-likelihood and γ by the textbook recursion in log space (one sequence)."""
+    from scipy.special import logsumexp
+
+    with np.errstate(divide="ignore"):
+        log_a, log_pi = np.log(transmat), np.log(startprob)
+    t_steps, k = log_frame.shape
+    la, lb = np.empty((t_steps, k)), np.zeros((t_steps, k))
+    la[0] = log_pi + log_frame[0]
+    for t in range(1, t_steps):
+        la[t] = logsumexp(la[t - 1][:, None] + log_a, axis=0) + log_frame[t]
+    for t in range(t_steps - 2, -1, -1):
+        lb[t] = logsumexp(log_a + (log_frame[t + 1] + lb[t + 1])[None, :], axis=1)
+    ll = logsumexp(la[-1])
+    return ll, np.exp(la + lb - ll)
+
+
+def test_forward_backward_with_structural_zeros_and_a_step_back():
+    # a left-to-right model scoring a demonstration that goes back to an earlier phase at its end:
+    # the states it has left have alpha exactly 0; before the fix the scaled beta of those states
+    # overflowed (gamma NaN) and the blocked forward pass refused the sequence as "zero probability"
+    from lfd_nodes.learning import _gauss
+    from lfd_nodes.learning.hmm import forward_backward
+
+    rng = np.random.default_rng(0)
+    k, run = 4, 200
+    clean = np.repeat(np.arange(k, dtype=float), run)[:, None] + 0.2 * rng.standard_normal((k * run, 1))
+    model = left_to_right_init(clean, None, k, min_transition=0.0).fit(clean, None, init=False)
+    assert np.all(np.tril(model.transmat_, -1) == 0.0)
+    back = np.vstack([clean, 1.0 + 0.2 * rng.standard_normal((30, 1))])
+    log_frame = _gauss.log_gaussian(back, model.means_, model.covars_)
+    ll_ref, gamma_ref = _log_space_reference(log_frame, model.startprob_, model.transmat_)
+    for chunk in (None, 7, 10 ** 9):          # the default, a forced block length, the plain recursion
+        ll, gamma, xi = forward_backward(log_frame, np.array([len(back)]), model.startprob_, model.transmat_,
+                                         chunk=chunk)
+        assert ll[0] == pytest.approx(ll_ref, rel=1e-9)
+        assert np.all(np.isfinite(gamma)) and np.all(np.isfinite(xi))
+        assert np.allclose(gamma, gamma_ref, atol=1e-8)
+    # 16 states: the plain recursion; score_samples and a refit stay finite
+    k, run = 16, 40
+    clean = np.repeat(np.arange(k, dtype=float), run)[:, None] + 0.15 * rng.standard_normal((k * run, 1))
+    model = left_to_right_init(clean, None, k, min_transition=0.0).fit(clean, None, init=False)
+    back = np.vstack([clean, (k - 3) + 0.15 * rng.standard_normal((30, 1))])
+    _, gamma = model.score_samples(back)
+    assert np.all(np.isfinite(gamma)) and np.allclose(gamma.sum(axis=1), 1.0)
+    refit = left_to_right_init(back, None, k).fit(back, None, init=False)
+    assert np.all(np.isfinite(refit.means_)) and np.all(np.isfinite(refit.transmat_))

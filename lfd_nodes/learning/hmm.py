@@ -145,7 +145,8 @@ def forward_backward(log_frame: np.ndarray, lengths: np.ndarray, startprob: np.n
         ``a_ij``, rows sum to 1.
     chunk : int, optional
         Block length ``L``; default from :func:`_chunk_length`.
-        ``chunk >= T_max`` gives the plain step-by-step recursion.
+        ``chunk >= T_max`` gives the plain step-by-step recursion, which is
+        also what a ``transmat`` with exact zeros always gets (see Notes).
     backward : bool
         If False only the forward pass runs (scoring).
 
@@ -157,6 +158,25 @@ def forward_backward(log_frame: np.ndarray, lengths: np.ndarray, startprob: np.n
         ``γ_t(i)`` of Eq. (4.8), stacked like ``log_frame``.
     xi_sum : ndarray, shape (K, K) or None
         ``Σ_m Σ_t ξ_t(i, j)`` of Eq. (4.7).
+
+    Notes
+    -----
+    Exact zeros in ``transmat`` (the structural zeros a left-to-right model
+    keeps, :func:`update_transitions`) break two things the scaled blocked
+    recursion relies on, so both are handled here (found 2026-12-21 by a
+    review against a log-space recursion):
+
+    * the rows of a chunk product ``P_c`` (one per state the chunk starts
+      in) can then differ by more than the float range, and normalising
+      ``P_c`` as a whole let the row of the state the filter is in underflow
+      to 0 (a valid sequence refused as "zero probability"). Such a matrix
+      runs the plain step-by-step recursion, which has no chunk products;
+    * a state the past has ruled out (``α̂_t(j) = 0`` exactly, e.g. an earlier
+      state of a left-to-right model after the sequence has left it) has a
+      scaled ``β̂_t(j)`` that grows by ``b_j / c_t`` per step and overflows,
+      so ``γ = α̂ β̂`` was ``0 · inf = NaN``. ``β̂_t(j)`` is set to 0 wherever
+      ``α̂_t(j) = 0``: exact, since such a state carries no posterior mass and
+      every ``ξ`` term through it has a factor that is 0.
     """
     n, k = log_frame.shape
     transmat = np.ascontiguousarray(transmat, dtype=float)
@@ -183,6 +203,8 @@ def forward_backward(log_frame: np.ndarray, lengths: np.ndarray, startprob: np.n
     steps = t_max - 1
     if steps > 0:
         el = min(chunk or _chunk_length(m, steps, k), steps)
+        if transmat.min() <= 0.0:
+            el = steps          # exact zeros: step by step (Notes)
         n_chunks = -(-steps // el)
         period = _renorm_period(transmat)
         # rec[l, m, c] = b(δ at step 1 + c L + l) of sequence m: time-major in
@@ -266,13 +288,15 @@ def forward_backward(log_frame: np.ndarray, lengths: np.ndarray, startprob: np.n
             q_scale = np.exp(log_q)
             for c in range(n_chunks - 1, 0, -1):
                 b = np.matmul(b[:, None, :], qt[:, c - 1])[:, 0] * q_scale[:, c - 1, None]
+                b = np.where(alpha_rec[el - 1, :, c - 1] > 0.0, b, 0.0)    # ruled-out states (Notes)
                 ends[:, c - 1] = b
         beta_rec = np.empty((el, m, n_chunks, k))
         b = ends
         for l in range(el - 1, -1, -1):
+            b = np.where(alpha_rec[l] > 0.0, b, 0.0)       # ruled-out states carry no β (Notes)
             beta_rec[l] = b
             b = (ratio[l] * b) @ trans_t
-        beta[:, 0] = b[:, 0]
+        beta[:, 0] = np.where(alpha0 > 0.0, b[:, 0], 0.0)
         beta[:, 1:] = beta_rec.transpose(1, 2, 0, 3).reshape(m, -1, k)[:, :steps]
 
     gamma = alpha * beta
