@@ -210,3 +210,31 @@ def test_corrupt_length_field_is_refused_not_allocated(bags, tmp_path):
     assert result.exit_code == 1 and result.messages == 0
     shutil.copy(bags["unchunked"], tmp_path / "ok.mcap")
     assert check_bag(tmp_path / "ok.mcap") == []
+
+
+def test_recover_never_overwrites_a_bag(bags, tmp_path, capsys):
+    # an existing output is refused (the CLI's --force replaces it), the input is refused also
+    # through a symlink or a hard link, and nothing is written when refused
+    import os
+
+    from lfd_nodes.bag.errors import BagUsageError
+
+    buf = bags["unchunked"].read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(buf[: len(buf) // 2])
+    precious = tmp_path / "precious.mcap"
+    precious.write_bytes(buf)
+    with pytest.raises(BagUsageError, match="precious.mcap already exists"):
+        recover_bag(cut, precious)
+    assert precious.read_bytes() == buf
+    assert main(["recover", str(cut), str(precious)]) == 1 and "--force" in capsys.readouterr().err
+    assert precious.read_bytes() == buf
+    (tmp_path / "soft.mcap").symlink_to(cut)
+    os.link(cut, tmp_path / "hard.mcap")
+    for link in ("soft.mcap", "hard.mcap"):
+        for force in (False, True):
+            with pytest.raises(BagUsageError, match="is the input"):
+                recover_bag(cut, tmp_path / link, force=force)
+    assert cut.read_bytes() == buf[: len(buf) // 2]
+    assert main(["recover", str(cut), str(precious), "--force"]) == 3
+    assert _indexed_messages(precious) > 0 and not list(tmp_path.glob("*.partial-*"))

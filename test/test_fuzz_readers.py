@@ -87,7 +87,7 @@ def test_fuzzed_bags_raise_only_declared_errors_naming_the_file(tmp_path):
         path = tmp_path / "mutant.mcap"
         path.write_bytes(data)
         for fn in (lambda: open_bag(path), lambda: _read_everything(path), lambda: bag_info(path),
-                   lambda: check_bag(path), lambda: recover_bag(path, tmp_path / "out.mcap")):
+                   lambda: check_bag(path), lambda: recover_bag(path, tmp_path / "out.mcap", force=True)):
             try:
                 fn()
                 outcomes["ok"] += 1

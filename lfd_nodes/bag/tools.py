@@ -405,14 +405,21 @@ def default_output(path):
     return str(path.with_name(path.stem + ".recovered" + (path.suffix or ".mcap")))
 
 
-def recover_bag(src, dst=None):
+def recover_bag(src, dst=None, *, force=False):
     """Rewrite every complete record of a (possibly truncated) bag into a complete indexed bag.
+
+    Nothing recorded is lost by it: an output that is the input (also through a
+    link) is refused, an existing output is refused unless ``force``, and the
+    output is written beside itself under a temporary name and renamed into
+    place only when complete.
 
     Parameters
     ----------
     src : str or path-like
     dst : str or path-like, optional
         Output; default :func:`default_output`. Must differ from ``src``.
+    force : bool
+        Replace an existing ``dst``.
 
     Returns
     -------
@@ -421,8 +428,12 @@ def recover_bag(src, dst=None):
     """
     src = str(src)
     dst = str(dst) if dst is not None else default_output(src)
-    if os.path.abspath(dst) == os.path.abspath(src):
-        raise BagUsageError(f"recover: output {dst} is the input; write to another file")
+    if os.path.abspath(dst) == os.path.abspath(src) or (
+            os.path.exists(dst) and os.path.exists(src) and os.path.samefile(dst, src)):
+        raise BagUsageError(f"recover: output {dst} is the input {src}; write to another file")
+    if os.path.exists(dst) and not force:
+        raise BagUsageError(f"recover: output {dst} already exists ({os.path.getsize(dst)} bytes); "
+                            "choose another name, or pass --force to replace it")
     buf = _read(src)
     try:
         bag = Bag(src, buf, stream=True)
@@ -437,6 +448,25 @@ def recover_bag(src, dst=None):
     lost = len(buf) - bag.truncated_at if bag.truncated_at is not None else 0
     reason = bag.stop_reason or ("the input was complete" if input_complete else "every data record was complete; the summary was rebuilt")
     channel_map = {}
+    partial = f"{dst}.partial-{os.getpid()}"
+    try:
+        topics = _rewrite(bag, partial, channel_map, src, buf, lost, input_complete, reason)
+        os.replace(partial, dst)
+    finally:
+        if os.path.exists(partial):
+            os.unlink(partial)
+    messages = len(bag._channel)
+    if lost and messages == 0:
+        code = EXIT_FAIL
+    elif lost:
+        code = EXIT_LOST
+    else:
+        code = EXIT_OK
+    return RecoverResult(code, dst, messages, topics, input_complete, lost, reason)
+
+
+def _rewrite(bag, dst, channel_map, src, buf, lost, input_complete, reason):
+    """:func:`recover_bag`'s copy of every complete record into the new bag ``dst``; its topic counts."""
     with BagWriter(dst, chunk_size=RECOVER_CHUNK_SIZE, flush_period_ns=2**62) as out:
         for cid, channel in sorted(bag.channels.items()):
             schema = bag.schemas.get(channel.schema_id)
@@ -456,14 +486,7 @@ def recover_bag(src, dst=None):
             "messages": str(len(bag._channel)), "input_complete": json.dumps(input_complete), "reason": reason,
         })
         topics = out.message_counts
-    messages = len(bag._channel)
-    if lost and messages == 0:
-        code = EXIT_FAIL
-    elif lost:
-        code = EXIT_LOST
-    else:
-        code = EXIT_OK
-    return RecoverResult(code, dst, messages, topics, input_complete, lost, reason)
+    return topics
 
 
 # ----------------------------------------------------------------------------- command line
@@ -503,7 +526,7 @@ def _cmd_check(args):
 
 def _cmd_recover(args):
     try:
-        result = recover_bag(args.input, args.output)
+        result = recover_bag(args.input, args.output, force=args.force)
     except BagError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_FAIL
@@ -532,6 +555,7 @@ def main(argv=None):
     p = sub.add_parser("recover", help="rewrite a truncated or unfinished bag as a complete one (exit 0 nothing lost, 3 lost, 1 failed)")
     p.add_argument("input")
     p.add_argument("output", nargs="?", default=None, help="default: INPUT with .recovered before the extension")
+    p.add_argument("--force", action="store_true", help="replace an existing output (never the input)")
     p.set_defaults(fn=_cmd_recover)
     args = parser.parse_args(argv)
     return args.fn(args)
