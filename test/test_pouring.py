@@ -207,3 +207,23 @@ def test_rest_state_slope_shows_a_shrinking_ridge():
         slopes[ridge] = rest_state_slope(phmm, thetas, [None, 0], mean, scale)["Tx"]
     assert slopes[0.5] < 0.9, slopes
     assert abs(slopes[PHMM_RIDGE] - 1.0) < 0.02, slopes
+
+
+def test_a_failed_fit_leaves_the_previous_models(execution, tmp_path, monkeypatch):
+    # the HMM fits, the PHMM fails: neither file of the previous pair is touched
+    import lfd_nodes.jobs.learn_pouring as lp
+    from lfd_nodes.learning.errors import LearningError
+
+    data = _two_train_bags(execution, tmp_path)
+    out = tmp_path / "models"
+    out.mkdir()
+    (out / "hmm.npz").write_bytes(b"previous hmm")
+    (out / "phmm.npz").write_bytes(b"previous phmm")
+
+    def fail(self, *a, **kw):
+        raise LearningError("the PHMM's EM failed (test)")
+
+    monkeypatch.setattr(lp.ParametricHMM, "fit", fail)
+    with pytest.raises(LearningError, match="test"):
+        learn_pouring(data, out, rate_hz=25.0, n_states_range=(2, 3), progress=lambda s: None)
+    assert (out / "hmm.npz").read_bytes() == b"previous hmm" and (out / "phmm.npz").read_bytes() == b"previous phmm"

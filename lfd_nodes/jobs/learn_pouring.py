@@ -524,7 +524,6 @@ def learn_pouring(dataset_folder, out_dir, *, rate_hz=DEFAULT_RATE_HZ, n_states_
                                "n_samples": int(lengths.sum()), "lengths": lengths.tolist(),
                                "log_likelihood": float(hmm.score(z, lengths))},
                      provenance=dict(provenance, config=config, config_hash=config_hash(config)))
-    save_model(hmm_path, hmm, header_extra=hmm_extra)
 
     # 3. (b) the PHMM on the drinks of one execution, θ at each drink's start
     d = _phmm_demo(data)
@@ -568,6 +567,8 @@ def learn_pouring(dataset_folder, out_dir, *, rate_hz=DEFAULT_RATE_HZ, n_states_
                                 "log_likelihood": float(phmm.score(zp, thetas, lengths_p))},
                       provenance=dict(provenance, config=dict(config, phmm_states=phmm_states, ridge=ridge),
                                       config_hash=config_hash(dict(config, phmm_states=phmm_states))))
+    # both files are written only once both models are fitted: a failed PHMM leaves the previous pair as it was
+    save_model(hmm_path, hmm, header_extra=hmm_extra)
     save_model(phmm_path, phmm, header_extra=phmm_extra)
     progress(f"models: {hmm_path}, {phmm_path}")
     return {"hmm": str(hmm_path), "phmm": str(phmm_path), "selected": features["selected"],
