@@ -94,3 +94,28 @@ def test_rerender_writes_section_and_figure(tmp_path):
     assert json.loads((tmp_path / "summary.json").read_text())["notes"] == s["notes"]
     assert (tmp_path / "first_state.png").stat().st_size > 1000
     assert json.loads((tmp_path / "summary.json").read_text())["figures"]["first_state"] == "first_state.png"
+
+
+def test_rerender_keeps_what_it_cannot_recompute_and_names_a_bad_folder(tmp_path, capsys):
+    # a state table computed before is never replaced by nothing when the models are now unreadable;
+    # a missing or cut summary.json is one line naming it, not a traceback
+    s = _summary()
+    band = {"state": 1, "stay_s": 0.73, "wrench": {"Tx": [-0.5911, 0.0784], "Ty": [-0.0022, 0.0048],
+            "Fx": [-0.0119, 0.0321]}, "joints_deg": {"joint_6": 3.6}, "load_ml": [852.7, 113.2]}
+    s["learning"]["hmm_state_bands"] = [band]
+    s["learning"]["load_map"] = {"component": "Tx", "slope_ml": -1444.3, "intercept_ml": -1.0}
+    (tmp_path / "summary.json").write_text(json.dumps(s))
+    (tmp_path / "models").mkdir()
+    for m in ("hmm", "phmm"):
+        (tmp_path / "models" / f"{m}.npz").write_bytes(b"cut")
+    ep.rerender_report(tmp_path)
+    after = json.loads((tmp_path / "summary.json").read_text())
+    assert after["learning"]["hmm_state_bands"] == [band]
+    assert after["learning"]["load_map"]["slope_ml"] == -1444.3
+    assert any("no HMM state table" in n for n in after["notes"])
+    assert not list(tmp_path.glob(".summary.json.partial-*"))
+    assert ep.main(["--report-only", "--results", str(tmp_path / "nowhere")]) == 1
+    assert "nowhere/summary.json: no such file" in capsys.readouterr().err
+    (tmp_path / "summary.json").write_text('{"trials": {')
+    assert ep.main(["--report-only", "--results", str(tmp_path)]) == 1
+    assert "summary.json: not a pouring summary (JSONDecodeError" in capsys.readouterr().err

@@ -28,6 +28,24 @@ def json_default(o):
     raise TypeError(type(o))
 
 
+def write_summary(path, summary) -> Path:
+    """Write ``summary`` as indented JSON (:func:`json_default`) to ``path`` atomically: a
+    temporary file beside it, renamed over it when complete, so an interrupted write never
+    leaves a cut summary in place of a good one."""
+    import json
+    import os
+
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.partial-{os.getpid()}")
+    try:
+        tmp.write_text(json.dumps(summary, indent=2, default=json_default))
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
 def open_loop_query(model_path, bag_path) -> dict:
     """The policy on a recorded demonstration's compensated wrench, tick by tick.
 

@@ -56,7 +56,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lfd_nodes.eval.report import json_default
+from lfd_nodes.eval.report import json_default, write_summary
 from lfd_nodes.jobs.learn import bic_range_note
 from lfd_nodes.jobs.parallel import run_processes
 from lfd_nodes.eval import pouring as ev
@@ -342,7 +342,7 @@ def run_evaluation(dataset, results, *, parallel=2, command="", progress=print) 
             summary["figures"]["first_state"] = "first_state.png"
     except Exception as e:  # a picture, not a result
         notes.append(f"first-state figure missing: {type(e).__name__}: {e}")
-    (results / "summary.json").write_text(json.dumps(summary, indent=2, default=json_default))
+    write_summary(results / "summary.json", summary)
     write_report(summary, results / "report.md")
     progress(f"report: {results / 'report.md'}")
     return summary
@@ -688,17 +688,37 @@ def rerender_report(results) -> Path:
     """Write ``report.md`` (and ``first_state.png``) again from ``results/summary.json`` and nothing else:
     the same trials, no new run (``--report-only``)."""
     results = Path(results)
-    s = json.loads((results / "summary.json").read_text())
+    path = results / "summary.json"
+    if not path.is_file():
+        raise ReportOnlyError(f"{path}: no such file (--results names a finished run's folder, the one "
+                              "with summary.json and models/)")
+    try:
+        s = json.loads(path.read_text())
+        trials, learning = s["trials"], s["learning"]
+    except (ValueError, KeyError, TypeError) as e:
+        raise ReportOnlyError(f"{path}: not a pouring summary ({type(e).__name__}: {e}); the report cannot be "
+                              "made from it") from None
     if first_state_figure(s, results / "first_state.png") is not None:
         s["figures"]["first_state"] = "first_state.png"
-    if "first_state_dim" not in s["learning"] and (results / "models" / "hmm.npz").exists():
+    if "first_state_dim" not in learning and (results / "models" / "hmm.npz").exists():
         from lfd_nodes.learning.model_io import read_header
-        f = read_header(results / "models" / "hmm.npz")["extra"]["features"]
-        s["learning"]["first_state_dim"] = len(f["selected"]) + len(f["joints"])
-    if "hmm_state_bands" not in s["learning"] or any("state_entries" not in o for r in s["trials"].values() for o in r):
-        s["learning"].update(state_analysis(results, s["trials"], s["teacher"], s["notes"]))
-    (results / "summary.json").write_text(json.dumps(s, indent=2, default=json_default))
+        try:
+            f = read_header(results / "models" / "hmm.npz")["extra"]["features"]
+            learning["first_state_dim"] = len(f["selected"]) + len(f["joints"])
+        except Exception as e:      # a figure's input, not a result: say why and go on
+            s["notes"].append(f"first state's dimension unknown ({type(e).__name__}: {e})")
+    models_there = all((results / "models" / f"{m}.npz").exists() for m in ("hmm", "phmm"))
+    if ("hmm_state_bands" not in learning or (learning["hmm_state_bands"] is None and models_there)
+            or any("state_entries" not in o for r in trials.values() for o in r)):
+        for key, value in state_analysis(results, trials, s["teacher"], s["notes"]).items():
+            if value is not None or learning.get(key) is None:
+                learning[key] = value          # a table computed before is never replaced by nothing
+    write_summary(path, s)
     return write_report(s, results / "report.md")
+
+
+class ReportOnlyError(Exception):
+    """``--report-only`` cannot read the results folder it was given."""
 
 
 PHYSICS = (
@@ -721,7 +741,11 @@ def main(argv=None) -> int:
         ap = argparse.ArgumentParser(description="re-render report.md from summary.json")
         ap.add_argument("--results", type=Path, default=Path("results/pouring"))
         a, _ = ap.parse_known_args(argv)
-        print(rerender_report(a.results))
+        try:
+            print(rerender_report(a.results))
+        except ReportOnlyError as e:
+            print(f"evaluate_pouring --report-only: {e}", file=sys.stderr)
+            return 1
         return 0
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("dataset", type=Path)
