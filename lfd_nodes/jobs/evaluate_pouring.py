@@ -56,7 +56,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lfd_nodes.eval.report import json_default, write_summary
+from lfd_nodes.eval.report import write_summary
 from lfd_nodes.jobs.learn import bic_range_note
 from lfd_nodes.jobs.parallel import run_processes
 from lfd_nodes.eval import pouring as ev
