@@ -57,3 +57,33 @@ def test_unknown_rig_is_refused():
         job.calibrate("no_such_rig")
     with pytest.raises(SystemExit):
         job.main(["--rig", "no_such_rig"])
+
+
+def test_calibration_file_problems_are_named(tmp_path):
+    # another rig's tool, a missing field and a field of the wrong kind: each refused by name
+    import json
+
+    import numpy as np
+
+    from lfd_nodes.signal.compensation import ToolParameters
+    from lfd_nodes.signal.ft_filter_core import Calibration, CalibrationError
+
+    good = Calibration(tool=ToolParameters(mass=4.402, com=np.array([0.0, 0.0, 0.1]), inertia=np.eye(3) * 0.1),
+                       bias=np.zeros(6), rig="table_assembly")
+    path = tmp_path / "table_assembly.json"
+    path.write_text(good.to_json())
+    assert Calibration.load(path, rig="table_assembly").tool.mass == 4.402
+    assert Calibration.load(path).rig == "table_assembly"          # no rig asked: not compared
+    with pytest.raises(CalibrationError, match=r"is the tool of rig 'table_assembly' \(4.402 kg\); this "
+                                               r"filter runs rig 'pouring': .*scripts/calibrate.sh pouring"):
+        Calibration.load(path, rig="pouring")
+    d = json.loads(good.to_json())
+    del d["com"]
+    path.write_text(json.dumps(d))
+    with pytest.raises(CalibrationError, match="missing field 'com'"):
+        Calibration.load(path)
+    d = json.loads(good.to_json())
+    d["mass"] = "abc"
+    path.write_text(json.dumps(d))
+    with pytest.raises(CalibrationError, match="field 'mass' = 'abc' is not a number"):
+        Calibration.load(path)

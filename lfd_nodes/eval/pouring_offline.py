@@ -89,7 +89,7 @@ def run_offline_pouring(policy, calibration_path, fill_ml: float, *, seed: int, 
     """
     rig = rig or make_rig_for(bottle)
     rig.reset({"fill_ml": float(fill_ml)}, seed)
-    core = FTFilterCore(Calibration.load(calibration_path), kinematics_for("pouring"), filter_name="default")
+    core = FTFilterCore(Calibration.load(calibration_path, rig="pouring"), kinematics_for("pouring"), filter_name="default")
     core.reset()
     policy.reset()
     n_j = len(rig.joint_names)

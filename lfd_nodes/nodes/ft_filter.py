@@ -57,7 +57,7 @@ class FTFilterNode(Node):
         path = g("calibration_file") or default_calibration_path(g("rig"))
         kinematics = kinematics_for(g("rig"))
         self.joint_names = tuple(kinematics.joint_names)
-        self.core = FTFilterCore(Calibration.load(path), kinematics,
+        self.core = FTFilterCore(Calibration.load(path, rig=g("rig")), kinematics,
                                  filter_name=g("filter"), tare_samples=int(g("tare_samples")))
         self.get_logger().info(
             f"tool from {path}: {self.core.calibration.tool.mass:.3f} kg; filter {g('filter')} "

@@ -65,7 +65,9 @@ class Calibration:
             "info": self.info or {}}, indent=2)
 
     @classmethod
-    def load(cls, path) -> "Calibration":
+    def load(cls, path, rig: str | None = None) -> "Calibration":
+        """Read a calibration file; ``rig`` (optional): the rig the filter runs, which a file
+        naming another rig's tool is refused for (its compensation would be silently wrong)."""
         path = Path(path)
         try:
             d = json.loads(path.read_text())
@@ -79,15 +81,29 @@ class Calibration:
         if d.get("version") != CALIBRATION_VERSION:
             raise CalibrationError(f"{path} has calibration version {d.get('version')!r}; "
                                    f"this build reads {CALIBRATION_VERSION}")
+        def field(name, convert):
+            if name not in d:
+                raise CalibrationError(f"{path}: missing field {name!r}")
+            try:
+                return convert(d[name])
+            except (TypeError, ValueError) as e:
+                raise CalibrationError(f"{path}: field {name!r} = {d[name]!r} is not a number or an array "
+                                       f"of numbers: {e}") from None
+
+        as_array = lambda v: np.asarray(v, float)  # noqa: E731
+        mass, com, inertia = field("mass", float), field("com", as_array), field("inertia", as_array)
+        bias = field("bias", as_array)
         try:
-            tool = ToolParameters(mass=float(d["mass"]), com=np.asarray(d["com"], float),
-                                  inertia=np.asarray(d["inertia"], float))
-            bias = np.asarray(d["bias"], float)
-        except (KeyError, TypeError, ValueError) as e:
-            raise CalibrationError(f"{path}: bad or missing field: {e}") from None
+            tool = ToolParameters(mass=mass, com=com, inertia=inertia)
+        except ValueError as e:
+            raise CalibrationError(f"{path}: {e}") from None
         if bias.shape != (6,) or not np.all(np.isfinite(bias)):
             raise CalibrationError(f"{path}: bias must be 6 finite numbers, got {d['bias']!r}")
-        return cls(tool=tool, bias=bias, rig=str(d.get("rig", "")), info=d.get("info"))
+        file_rig = str(d.get("rig", ""))
+        if rig and file_rig and file_rig != rig:
+            raise CalibrationError(f"{path} is the tool of rig {file_rig!r} ({tool.mass:.3f} kg); this filter runs "
+                                   f"rig {rig!r}: identify its tool with scripts/calibrate.sh {rig}")
+        return cls(tool=tool, bias=bias, rig=file_rig, info=d.get("info"))
 
 
 def make_design(name: str, fs: float):
