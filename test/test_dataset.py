@@ -60,14 +60,14 @@ def _joint_template():
 
 
 def write_bag(path, wrench, cmd_vel, q, *, split="train", index=0, rig="ball_in_box", ns="",
-              cmd_delay=0, task=True, skip_topics=(), t0_ns=T0_NS, seed=0):
+              cmd_delay=0, task=True, skip_topics=(), t0_ns=T0_NS, seed=0, wrench_frame="ft_sensor_base_aligned"):
     """One demonstration bag at 1 kHz: compensated wrench, joint command (velocity), joint states.
 
     With ``task`` it also holds ground truth on ``task/...`` (a String event and a point),
     which the learner must never read. The command topic starts ``cmd_delay`` ticks late.
     """
     n = len(wrench)
-    wt, jt = _wrench_template(), _joint_template()
+    wt, jt = _wrench_template(wrench_frame), _joint_template()
     nan6 = [float("nan")] * 6
     with BagWriter(path) as bag:
         ch = {}
@@ -260,3 +260,15 @@ def test_loader_on_a_real_recording_of_the_arm_rig(tmp_path):
     np.testing.assert_allclose(d.outputs[:50], cmd.reshape(50, 20, 6).mean(axis=1), rtol=1e-12, atol=1e-15)
     np.testing.assert_array_equal(d.q[:50], pos[19::20])
     assert np.abs(d.outputs).max() > 0, "the scripted operator commanded no motion"
+
+
+def test_a_wrench_in_the_wrong_frame_is_refused_by_name(tmp_path):
+    # the compensated wrench must be in base-aligned axes (DESIGN.md §2); one in the sensor's own
+    # frame would train a silently wrong model
+    rng = np.random.default_rng(0)
+    n = 400
+    write_bag(tmp_path / "demo_000.mcap", rng.normal(size=(n, 6)), 0.1 * rng.normal(size=(n, 6)),
+              rng.normal(size=(n, 6)), wrench_frame="ft_sensor")
+    with pytest.raises(DatasetError, match=r"ft_sensor/compensated is in frame 'ft_sensor' \(400 messages\), "
+                                           r"expected 'ft_sensor_base_aligned'"):
+        load_dataset(tmp_path, rate_hz=50.0)

@@ -218,6 +218,25 @@ def _open(path):
     return bag, _file_sha256(buf)
 
 
+#: The frame each wrench topic a learner reads is published in (DESIGN.md §2): the filter's output
+#: in base-aligned axes about the sensor, the sensor's raw reading in its own frame.
+WRENCH_FRAMES = {topic_names.FT_COMPENSATED: topic_names.FRAME_FT_BASE_ALIGNED,
+                 topic_names.FT_RAW: topic_names.FRAME_FT}
+
+
+def check_wrench_frames(path, topic, frame_ids) -> None:
+    """Refuse wrench messages in a frame other than their topic's (:data:`WRENCH_FRAMES`), by
+    name: learning from a wrench in the wrong axes gives a model that is silently wrong."""
+    want = WRENCH_FRAMES.get(str(topic).lstrip("/"))
+    if want is None:
+        return
+    frames, counts = np.unique(np.asarray(frame_ids, dtype=object).astype(str), return_counts=True)
+    bad = {str(f): int(c) for f, c in zip(frames, counts) if f != want}
+    if bad:
+        raise DatasetError(f"{path}: {topic} is in frame " + ", ".join(f"{f!r} ({c} messages)" for f, c in bad.items())
+                           + f", expected {want!r}")
+
+
 def _load_demo(bag, path, rate_hz, inputs, outputs, joint_states, decimation):
     available = bag.topics
     names = {"inputs": resolve_topic(available, inputs, path),
@@ -228,11 +247,12 @@ def _load_demo(bag, path, rate_hz, inputs, outputs, joint_states, decimation):
         if got != want:
             raise DatasetError(f"{path}: topic {names[role]} ({role}) has type {got}, expected {want}")
     try:
-        w_t, wrench, _ = read_wrench(bag, names["inputs"])
+        w_t, wrench, w_frames = read_wrench(bag, names["inputs"])
         c_t, c_names, _, c_vel, _ = read_joint_states(bag, names["outputs"])
         j_t, j_names, j_pos, _, _ = read_joint_states(bag, names["joint_states"])
     except BagError as exc:
         raise DatasetError(f"{path}: {exc}") from exc
+    check_wrench_frames(path, names["inputs"], w_frames)
     for topic, stamps in ((names["inputs"], w_t), (names["outputs"], c_t), (names["joint_states"], j_t)):
         if len(stamps) < 2:
             raise DatasetError(f"{path}: topic {topic} has {len(stamps)} message(s); a demonstration needs many")

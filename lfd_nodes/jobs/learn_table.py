@@ -77,7 +77,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lfd_nodes.bag.dataset import WRENCH_NAMES, DatasetError, is_forbidden_topic
+from lfd_nodes.bag.dataset import WRENCH_NAMES, DatasetError, check_wrench_frames, is_forbidden_topic
 from lfd_nodes.control.impedance_policy import ImpedanceModel, model_columns
 from lfd_nodes.learning.errors import LearningError
 from lfd_nodes.learning.model_io import save_model
@@ -233,7 +233,9 @@ def load_table_dataset(folder, *, rate_hz=DEFAULT_RATE_HZ, split="train", fk=Non
         if split is not None and meta.split != split:
             continue
         topics = list(bag.topics)
-        w_stamps, wrench, _ = read_wrench(bag, _resolve(topics, TOPIC_WRENCH, path))
+        w_topic = _resolve(topics, TOPIC_WRENCH, path)
+        w_stamps, wrench, w_frames = read_wrench(bag, w_topic)
+        check_wrench_frames(path, w_topic, w_frames)
         js_stamps, _, q, _, _ = read_joint_states(bag, _resolve(topics, TOPIC_JOINTS, path))
         leg_stamps, leg = read_leg_poses(bag, _resolve(topics, TOPIC_LEG, path))
         x = np.asarray(fk(q), dtype=float)
