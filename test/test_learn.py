@@ -352,3 +352,17 @@ def test_table_learner_refuses_another_rigs_bags_by_name(phases):
     with pytest.raises(DatasetError, match="a 'ball_in_box' demonstration in a dataset learned for rig "
                                            "'table_assembly'"):
         load_table_dataset(phases)
+
+
+def test_table_learner_names_a_cut_bag_and_writes_nothing(tmp_path, capsys):
+    # a truncated bag: one line naming it with the recover command, and no models folder made
+    from lfd_nodes.jobs.learn_table import main as learn_table_main
+
+    data = tmp_path / "ds"
+    data.mkdir()
+    (data / "demo_000.mcap").write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 40)
+    out = tmp_path / "models"
+    assert learn_table_main(["--dataset", str(data), "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("learn_table: ") and "demo_000.mcap" in err and "recover" in err, err
+    assert not out.exists()

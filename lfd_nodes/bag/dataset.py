@@ -204,7 +204,9 @@ def _file_sha256(buf) -> str:
     return hashlib.sha256(buf).hexdigest()
 
 
-def _open(path):
+def open_demo_bag(path):
+    """(Bag, sha256) of a demonstration bag; a truncated or unreadable one is a DatasetError
+    naming it, with the recover command."""
     try:
         buf = Path(path).read_bytes()
     except OSError as exc:
@@ -341,7 +343,7 @@ def load_dataset(folder, *, split="train", rate_hz, inputs=topic_names.FT_COMPEN
         raise DatasetError(f"{folder}: no *.mcap bags in the dataset folder")
     kept, splits_seen = [], {}
     for path in paths:
-        bag, sha = _open(path)
+        bag, sha = open_demo_bag(path)
         try:
             meta = read_demo_metadata(bag)
         except BagError as exc:

@@ -67,7 +67,6 @@ an :class:`~lfd_nodes.control.impedance_policy.ImpedanceModel` file.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import subprocess
 import sys
@@ -77,7 +76,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lfd_nodes.bag.dataset import WRENCH_NAMES, DatasetError, check_wrench_frames, is_forbidden_topic
+from lfd_nodes.bag.dataset import WRENCH_NAMES, DatasetError, check_wrench_frames, is_forbidden_topic, open_demo_bag
 from lfd_nodes.control.impedance_policy import ImpedanceModel, model_columns
 from lfd_nodes.learning.errors import LearningError
 from lfd_nodes.learning.model_io import save_model
@@ -178,10 +177,6 @@ def resample_demo(js_stamps, x, w_stamps, wrench, leg_stamps, leg, *, rate_hz):
     return ends, np.asarray(x)[j], w_mean, np.asarray(leg)[np.maximum(li, 0)]
 
 
-def _sha(path):
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
 def _resolve(topics, name, path):
     if is_forbidden_topic(name):
         raise DatasetError(f"{path}: {name} is ground truth the learner may not read")
@@ -217,7 +212,7 @@ def load_table_dataset(folder, *, rate_hz=DEFAULT_RATE_HZ, split="train", fk=Non
     (default: the rig's nominal kinematics, :func:`default_fk`).
     """
     from lfd_nodes.bag.metadata import read_demo_metadata
-    from lfd_nodes.bag.reader import open_bag, read_joint_states, read_wrench
+    from lfd_nodes.bag.reader import read_joint_states, read_wrench
 
     folder = Path(folder)
     paths = sorted(folder.glob("*.mcap"))
@@ -226,7 +221,7 @@ def load_table_dataset(folder, *, rate_hz=DEFAULT_RATE_HZ, split="train", fk=Non
     fk = fk or default_fk()
     parts, lengths, bags, shas, metas = [], [], [], [], []
     for path in paths:
-        bag = open_bag(path)
+        bag, sha = open_demo_bag(path)
         meta = read_demo_metadata(bag)
         if meta.rig != "table_assembly":      # as lfd_nodes.bag.dataset.load_dataset: by name, before any topic
             raise DatasetError(f"{path}: a {meta.rig!r} demonstration in a dataset learned for rig 'table_assembly'")
@@ -248,7 +243,7 @@ def load_table_dataset(folder, *, rate_hz=DEFAULT_RATE_HZ, split="train", fk=Non
         parts.append(part)
         lengths.append(len(part[0]))
         bags.append(str(path))
-        shas.append(_sha(path))
+        shas.append(sha)
         metas.append({"index": meta.index, "initial_condition": meta.initial_condition,
                       "seed": meta.seed, "outcome": meta.outcome, "profile": meta.operator_profile})
     if not parts:
@@ -359,8 +354,8 @@ def learn_table(dataset_folder, out_dir, *, rate_hz=DEFAULT_RATE_HZ, n_component
     Writes ``<variant>.npz`` (ImpedanceModel) and ``learn_summary.json``.
     """
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     data = data or load_table_dataset(dataset_folder, rate_hz=rate_hz, fk=fk)
+    out_dir.mkdir(parents=True, exist_ok=True)      # only once there is something to learn from
     progress(f"learn_table: {len(data.lengths)} demonstrations, {len(data.x)} samples at {rate_hz:g} Hz")
     sel = select_features(data.wrench, data.x, phi=phi)
     progress(f"  MI selection: phi={phi} -> {sel['threshold_names']}; K=3 -> {sel['k3_names']}")
