@@ -221,3 +221,14 @@ def test_report_only_names_what_it_needs(tmp_path, capsys):
                  "--results", str(tmp_path)]) == 1
     err = capsys.readouterr().err
     assert "not found" in err and str(tmp_path / "none") in err and "learn_summary.json" in err
+    # everything there but the previous summary is cut: named, nothing overwritten
+    (tmp_path / "ds").mkdir()
+    (tmp_path / "learn_summary.json").write_text("{}")
+    (tmp_path / "trials").mkdir()
+    for bad in ('{"runs": [1, 2', '{"leg_gate": "abc"}', "[1, 2]"):
+        (tmp_path / "summary.json").write_text(bad)
+        assert main(["--report-only", "--dataset", str(tmp_path / "ds"), "--models", str(tmp_path),
+                     "--results", str(tmp_path)]) == 1
+        err = capsys.readouterr().err
+        assert "summary.json cannot be read" in err and "move it away" in err, err
+        assert (tmp_path / "summary.json").read_text() == bad

@@ -28,8 +28,8 @@ def json_default(o):
     raise TypeError(type(o))
 
 
-def write_summary(path, summary) -> Path:
-    """Write ``summary`` as indented JSON (:func:`json_default`) to ``path`` atomically: a
+def write_summary(path, summary, default=json_default) -> Path:
+    """Write ``summary`` as indented JSON (``default``: :func:`json_default`) to ``path`` atomically: a
     temporary file beside it, renamed over it when complete, so an interrupted write never
     leaves a cut summary in place of a good one."""
     import json
@@ -38,7 +38,7 @@ def write_summary(path, summary) -> Path:
     path = Path(path)
     tmp = path.with_name(f".{path.name}.partial-{os.getpid()}")
     try:
-        tmp.write_text(json.dumps(summary, indent=2, default=json_default))
+        tmp.write_text(json.dumps(summary, indent=2, default=default))
         os.replace(tmp, path)
     finally:
         if tmp.exists():

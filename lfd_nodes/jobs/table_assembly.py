@@ -38,6 +38,7 @@ import time
 from pathlib import Path
 
 from lfd_nodes.control.impedance_policy import DEFAULT_LEG_GATE as LEG_GATE, PolicyLimits
+from lfd_nodes.eval.report import write_summary
 from lfd_nodes.launch import ROOT, LaunchError, NodeSpec, load_config
 
 RIG = "table_assembly"
@@ -173,9 +174,16 @@ def report_only(a) -> int:
         print(f"table_assembly: --report-only: not found: {', '.join(map(str, missing))}", file=sys.stderr)
         return 1
     previous = a.results / "summary.json"
-    old = json.loads(previous.read_text()) if previous.is_file() else {}
-    # the replays must run the policy the trials ran: the previous report's gate unless told otherwise
-    gate = a.leg_gate if a.leg_gate is not None else float(old.get("leg_gate", LEG_GATE))
+    try:
+        old = json.loads(previous.read_text()) if previous.is_file() else {}
+        if not isinstance(old, dict):
+            raise ValueError("not a JSON object")
+        # the replays must run the policy the trials ran: the previous report's gate unless told otherwise
+        gate = a.leg_gate if a.leg_gate is not None else float(old.get("leg_gate", LEG_GATE))
+    except ValueError as e:           # JSONDecodeError is a ValueError
+        print(f"table_assembly: --report-only: {previous} cannot be read ({type(e).__name__}: {e}); it holds the "
+              "previous run's settings (leg_gate, runs): fix it or move it away", file=sys.stderr)
+        return 1
     try:
         summary = evaluate(a.dataset, a.models, trials_root, a.results, runs=old.get("runs"), leg_gate=gate)
     except (BagError, ValueError, OSError) as e:      # a bad bag, model file or dataset, named
@@ -183,7 +191,7 @@ def report_only(a) -> int:
         return 1
     if "timing" in old:
         summary["timing"] = old["timing"]
-    previous.write_text(json.dumps(summary, indent=2, default=str))
+    write_summary(previous, summary, default=str)
     print(f"report: {a.results / 'report.md'}")
     return 0
 
@@ -254,7 +262,7 @@ def main(argv=None) -> int:
         timing["evaluate_s"] = round(time.monotonic() - t, 1)
         timing["total_s"] = round(time.monotonic() - t_start, 1)
         summary["timing"] = timing
-        (a.results / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
+        write_summary(a.results / "summary.json", summary, default=str)
         print(f"report: {a.results / 'report.md'}; timing {timing}")
     except (LaunchError, ValueError) as e:
         print(f"table_assembly: {e}", file=sys.stderr)
