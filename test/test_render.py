@@ -118,6 +118,9 @@ def test_a_bag_missing_its_task_object_or_unknown_rig_is_refused_by_name(tmp_pat
         bag.write_metadata("lfd_demo", {"schema_version": "1", "rig": "no_such_rig", "index": "0", "split": "test"})
     with pytest.raises(ValueError, match="no_such_rig"):
         bag_frames(tmp_path / "x.mcap")
+    for fps in ("0", "-5", "nan"):                 # a frame rate that is not one: named, before any work
+        assert main([str(tmp_path / "noleg.mcap"), "--fps", fps]) == 2
+        assert "--fps must be a number of frames per second" in capsys.readouterr().err
 
 
 def test_the_renderer_refuses_a_process_that_imported_mujoco_without_a_gl_back_end():

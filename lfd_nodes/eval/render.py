@@ -240,6 +240,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--fps", type=float, default=25.0)
     a = ap.parse_args(argv)
+    if not (a.fps > 0 and a.fps <= 1000):         # NaN fails both
+        print(f"render: --fps must be a number of frames per second in (0, 1000], got {a.fps}", file=sys.stderr)
+        return 2
     backend = choose_gl()
     from lfd_nodes.bag.errors import BagError
 
