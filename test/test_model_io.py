@@ -112,8 +112,9 @@ def test_truncated_corrupt_and_missing(tmp_path, hmm):
             load_model(cut)
     junk = tmp_path / "junk.npz"
     junk.write_bytes(b"not a zip at all" * 10)
-    with pytest.raises(ModelFileError, match="junk"):
+    with pytest.raises(ModelFileError, match="junk.npz: not a model file") as info:
         load_model(junk)
+    assert "pickle" not in str(info.value)        # never a hint to unpickle an unknown file
     # valid zip, garbage header bytes
     with pytest.raises(ModelFileError, match="corrupt header"):
         def garble(h, e):
@@ -126,6 +127,10 @@ def test_truncated_corrupt_and_missing(tmp_path, hmm):
         load_model(g)
     with pytest.raises(ModelFileError, match="no such model file"):
         load_model(tmp_path / "absent.npz")
+    with pytest.raises(ModelFileError, match="'arrays' must map each array's name"):
+        load_model(_rewrite(path, tmp_path / "arr.npz", lambda h, e: h.__setitem__("arrays", ["x"])))
+    with pytest.raises(ModelFileError, match="the header's params lack 'n_states'"):
+        load_model(_rewrite(path, tmp_path / "par.npz", lambda h, e: h.__setitem__("params", {})))
     plain = tmp_path / "plain.npz"
     np.savez(plain, a=np.zeros(3))
     with pytest.raises(ModelFileError, match="not an lfd_nodes model"):

@@ -178,6 +178,9 @@ def read_header(path) -> dict:
 
 def _read(path):
     path = Path(path)
+    if path.is_file() and not zipfile.is_zipfile(path):
+        # np.load would take a non-zip file for a pickle and suggest allow_pickle: never for a model file
+        raise ModelFileError(f"{path}: not a model file (not an .npz archive: cut short, or another kind of file)")
     try:
         with np.load(path, allow_pickle=False) as npz:
             if _HEADER_KEY not in npz.files:
@@ -202,6 +205,8 @@ def _read(path):
             f"(this software reads version {FORMAT_VERSION})"
         )
     declared = header.get("arrays", {})
+    if not isinstance(declared, dict) or not all(isinstance(i, dict) for i in declared.values()):
+        raise ModelFileError(f"{path}: corrupt header: 'arrays' must map each array's name to its shape and dtype")
     for name, info in declared.items():
         if name not in arrays:
             raise ModelFileError(f"{path}: array {name!r} declared in the header is missing")
@@ -251,7 +256,9 @@ def load_model(path):
         raise ModelFileError(f"{path}: unknown model kind {kind!r} (known: {sorted(MODEL_KINDS)})")
     try:
         model = cls._from_arrays(dict(header.get("params", {})), arrays)
-    except (LearningError, KeyError, TypeError, ValueError) as exc:
+    except KeyError as exc:
+        raise ModelFileError(f"{path}: invalid {kind} model: the header's params lack {exc}") from None
+    except (LearningError, TypeError, ValueError) as exc:
         raise ModelFileError(f"{path}: invalid {kind} model: {exc}") from None
     model.header_extra_ = header.get("extra", {})
     return model
