@@ -368,3 +368,32 @@ def test_policy_decimates_like_the_learner_and_reads_its_model(tmp_path):
     # The learned skill: joint_1 follows 0.5 Fz - 0.2 Ty (period means), roughly.
     target = (0.5 * wrench[:, 2] - 0.2 * wrench[:, 4]).reshape(-1, 20).mean(axis=1)
     assert np.corrcoef(outs[19::20, 0], target)[0, 1] > 0.9
+
+
+def test_an_input_beyond_every_state_stops_for_its_step_and_is_forgotten():
+    # a finite input so far from every state that its likelihood underflows (or one beyond float
+    # range once standardised) gives no output for its step (zero velocity, counted) and leaves no
+    # trace: the steps after it equal a fresh policy's on the same inputs (before the fix the
+    # forward variable stayed NaN for the rest of the episode, and LWR raised out of update)
+    spec = example_spec()
+    stamps, w = example_wrenches(200)
+    rng = np.random.default_rng(3)
+    X = rng.normal(size=(300, 2))
+    lwr = LocallyWeightedRegression(n_receptive_fields=8, random_state=0).fit(X, np.column_stack([X[:, 0], X[:, 1]]))
+    for model, huge in ((example_hmm(), 1e160), (lwr, 1.7e308)):
+        bad = w.copy()
+        bad[:10] = huge                                   # the whole first learning period
+        policy = GMRaPolicy(model, spec, velocity_limits=WIDE)
+        outs = _run(policy, stamps, bad)
+        assert np.all(outs[:10] == 0.0) and policy.n_nonfinite == 1
+        fresh = _run(GMRaPolicy(model, spec, velocity_limits=WIDE), stamps[10:], w[10:])
+        np.testing.assert_allclose(outs[10:], fresh, rtol=1e-12, atol=1e-12)
+
+
+def test_gmra_forgets_a_step_that_left_no_forward_variable():
+    hmm = example_hmm()
+    a, b = GMRa(hmm, [0, 1], [2, 3]), GMRa(hmm, [0, 1], [2, 3])
+    assert np.all(np.isnan(a.step([1e160, 0.0]))) and a.n_lost == 1
+    assert np.all(np.isfinite(a.h))
+    for x in ([0.1, -0.2], [0.3, 0.1]):
+        np.testing.assert_allclose(a.step(x), b.step(x), rtol=1e-12)

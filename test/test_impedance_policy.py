@@ -216,3 +216,13 @@ print("ok")
 """
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr[-2000:]
+
+
+def test_a_wrench_whose_period_sum_overflows_leaves_the_arm_compliant(trained):
+    # finite samples of 1.7e308 N: their period mean is beyond float range; no model step (it
+    # raised out of update before), a compliant arm, a reason
+    model, _, data, phase, _ = trained
+    pol = ImpedancePolicy(model)
+    i = int(np.flatnonzero(phase == 1)[30])
+    f = _run(pol, data.x[i], np.full(6, 1.7e308), data.leg[i])
+    assert np.all(f == 0) and pol.n_nonfinite >= 1 and "beyond float range" in pol.reason

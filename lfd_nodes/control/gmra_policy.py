@@ -523,8 +523,11 @@ class GMRaPolicy:
 
     def _step_model(self):
         f = self.features(self._latest if self._sample else self._sum / self._count)
-        x = (f[self._in_idx] - self._in_mean) / self._in_std
-        y = np.asarray(self._regressor.step(x), dtype=float) * self._out_std + self._out_mean
+        with np.errstate(over="ignore", invalid="ignore"):
+            x = (f[self._in_idx] - self._in_mean) / self._in_std
+        # an input beyond float range once standardised has no output (a regressor would raise on it)
+        y = (np.asarray(self._regressor.step(x), dtype=float) * self._out_std + self._out_mean
+             if np.all(np.isfinite(x)) else np.full(self._out_mean.shape, np.nan))
         self.n_steps += 1
         self._sum[:] = 0.0
         self._count = 0

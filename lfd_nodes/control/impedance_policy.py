@@ -524,12 +524,17 @@ class ImpedancePolicy:
             if stamp_ns - leg_stamp_ns > self.stale_ns:
                 return self._disengage(f"leg pose {(stamp_ns - leg_stamp_ns) * 1e-6:.0f} ms old "
                                        f"(limit {self.limits.stale_s * 1e3:g} ms)")
-        self._sum += w
+        with np.errstate(over="ignore"):
+            self._sum += w
         self._count += 1
         if self._count >= self.period_ticks:
-            mean = self._sum / self._count
+            with np.errstate(over="ignore", invalid="ignore"):
+                mean = self._sum / self._count
             self._sum[:] = 0.0
             self._count = 0
+            if not np.all(np.isfinite(mean)):         # finite samples whose sum overflowed: no model step
+                self.n_nonfinite += 1
+                return self._disengage(f"the period's mean wrench is beyond float range ({mean.tolist()})")
             h, mu, gated = self.model.influences(x[None], mean[None], None if leg is None else leg[None],
                                                  leg_gate=self.limits.leg_gate)
             h, mu = h[0], mu[0]

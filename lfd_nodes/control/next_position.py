@@ -223,8 +223,10 @@ class PerceptionGMRa:
 
     def step(self, x):
         x = np.asarray(x, dtype=float)
-        self._forward.step(x[self._forward_pos])
+        y_forward = self._forward.step(x[self._forward_pos])
         self.h = self._forward.h
+        if not np.all(np.isfinite(y_forward)):      # the forward variable was lost (GMRa.step): no output
+            return np.full(self._mu_out.shape[1], np.nan)
         diff = x - self._mu_in
         return self.h @ (self._mu_out + np.einsum("koi,ki->ko", self._regression, diff))
 

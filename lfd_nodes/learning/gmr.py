@@ -289,6 +289,7 @@ class GMRa:
             np.swapaxes(regression, 1, 2).reshape(k * in_idx.size, out_idx.size))
         with np.errstate(divide="ignore"):
             self._log_startprob = np.log(self._startprob)
+        self.n_lost = 0          # steps whose input left no forward variable (step, reset to the prior)
         self.reset()
 
     def reset(self):
@@ -321,9 +322,18 @@ class GMRa:
             with np.errstate(divide="ignore"):
                 log_prior = np.log(self.h @ self._transmat)
         log_alpha = log_prior + log_b
-        log_alpha -= log_alpha.max()
-        h = np.exp(log_alpha)
-        h /= h.sum()
+        with np.errstate(invalid="ignore"):
+            log_alpha -= log_alpha.max()
+            h = np.exp(log_alpha)
+            h /= h.sum()
+        if not np.all(np.isfinite(h)):
+            # an input so far from every state that its likelihood underflows (or a non-finite
+            # one) leaves no forward variable: forget the past, as at an episode start, so the
+            # next input is judged on its own, and give no output for this one (NaN: the
+            # policies hold or stop; they never forward it)
+            self.reset()
+            self.n_lost += 1
+            return np.full(self._mu_out.shape[1], np.nan)
         self.h = h
         return self.regress(h, diff)
 

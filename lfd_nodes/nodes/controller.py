@@ -205,6 +205,7 @@ class ControllerNode(Node):
         self.rejected = 0
         self.watchdog_commands = 0
         self.late = 0               # single-input path: samples of a previous episode taken after the next began
+        self._nonfinite_seen = 0
         self._last_log: dict[str, float] = {}
         self._last_watchdog_ns = None
 
@@ -233,6 +234,20 @@ class ControllerNode(Node):
                 f"{rejection.reason}; "
                 f"{action} ({self.rejected} rejected so far)")
 
+    def _note_nonfinite(self, stamp_ns):
+        """Log (at most every REJECTION_LOG_PERIOD_S) when the model gave no output for a period."""
+        n = self.policy.n_nonfinite
+        if n == self._nonfinite_seen:
+            return
+        self._nonfinite_seen = n
+        now = time.monotonic()
+        if now - self._last_log.get("nonfinite", -math.inf) >= REJECTION_LOG_PERIOD_S:
+            self._last_log["nonfinite"] = now
+            self.get_logger().warning(
+                f"the model gave no output for the learning period ending at {stamp_ns} ns (an input beyond "
+                f"every state it learned, or beyond float range): zero velocity or holding for that period, "
+                f"its memory reset ({n} such periods so far)")
+
     def _undecodable(self, error):
         self._log_rejection(None, Rejection("decode", f"undecodable input: {error}", answer=False))
 
@@ -254,6 +269,7 @@ class ControllerNode(Node):
         rejection = self.validator.check(stamp_ns, frame_id, wrench)
         if rejection is None:
             velocity = self.policy.update(stamp_ns, wrench).tolist()
+            self._note_nonfinite(stamp_ns)
             if self.watchdog.feed(stamp_ns):
                 self.get_logger().info(f"input resumed at {stamp_ns} ns")
         else:
@@ -279,6 +295,7 @@ class ControllerNode(Node):
             else:
                 if all(math.isfinite(v) for v in q):
                     target = self.policy.update(stamp_ns, wrench, q)
+                    self._note_nonfinite(stamp_ns)
                     if self.watchdog.feed(stamp_ns):
                         self.get_logger().info(f"input resumed at {stamp_ns} ns")
                 else:
