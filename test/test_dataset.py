@@ -272,3 +272,14 @@ def test_a_wrench_in_the_wrong_frame_is_refused_by_name(tmp_path):
     with pytest.raises(DatasetError, match=r"ft_sensor/compensated is in frame 'ft_sensor' \(400 messages\), "
                                            r"expected 'ft_sensor_base_aligned'"):
         load_dataset(tmp_path, rate_hz=50.0)
+
+
+def test_a_wrench_beyond_any_sensors_range_is_refused_by_name(tmp_path):
+    rng = np.random.default_rng(0)
+    n = 400
+    wrench = rng.normal(size=(n, 6))
+    wrench[100, 2] = 1e200
+    write_bag(tmp_path / "demo_000.mcap", wrench, 0.1 * rng.normal(size=(n, 6)), rng.normal(size=(n, 6)))
+    with pytest.raises(DatasetError, match=r"message 100 .* has 1e\+200 in Fz; 1 message\(s\) are not finite "
+                                           r"or beyond ±1e\+06"):
+        load_dataset(tmp_path, rate_hz=50.0)

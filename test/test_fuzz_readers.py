@@ -241,8 +241,10 @@ def _core():
     return FTFilterCore(cal, ArmKinematics(), tare_samples=5)
 
 
-@pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf")])
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf"), 1e200, -2e6])
 def test_ft_filter_core_rejects_non_finite_without_touching_state(bad):
+    # (1e200, -2e6: finite, but beyond any F/T sensor's range; the joint state's are rejected as
+    # non-finite only, so these two cases check the wrench path)
     from lfd_nodes.signal.ft_filter_core import InputRejected
 
     a, b = _core(), _core()

@@ -53,6 +53,7 @@ from lfd_nodes import topics as topic_names
 from .errors import BagError, BagTruncatedError
 from .metadata import read_demo_metadata
 from .reader import JOINT_STATE_TYPE, WRENCH_TYPE, Bag, read_joint_states, read_wrench
+from lfd_nodes.signal.ft_filter_core import MAX_READING   # the filter's bound on a sample, for a demo's wrench too
 
 WRENCH_NAMES = ("Fx", "Fy", "Fz", "Tx", "Ty", "Tz")
 DECIMATIONS = ("mean", "sample")
@@ -160,13 +161,17 @@ def resolve_topic(available, name: str, path) -> str:
     return found[0]
 
 
-def _check_finite(path, topic, stamps, values, columns):
-    bad = ~np.isfinite(values)
+def _check_finite(path, topic, stamps, values, columns, limit=None):
+    """Refuse non-finite samples (and, with ``limit``, samples whose magnitude exceeds it), naming
+    the first one."""
+    with np.errstate(invalid="ignore"):
+        bad = ~np.isfinite(values) | (False if limit is None else np.abs(values) > limit)
     if bad.any():
         row, col = np.argwhere(bad)[0]
+        what = "not finite" if limit is None else f"not finite or beyond ±{limit:g}"
         raise DatasetError(
             f"{path}: {topic} message {row} (stamp {int(stamps[row])} ns) has {values[row, col]} in {columns[col]}; "
-            f"{int(bad.any(axis=1).sum())} message(s) are not finite — never trained on")
+            f"{int(bad.any(axis=1).sum())} message(s) are {what} — never trained on")
 
 
 def _sorted(stamps, *arrays):
@@ -261,7 +266,7 @@ def _load_demo(bag, path, rate_hz, inputs, outputs, joint_states, decimation):
     if sorted(c_names) != sorted(j_names):
         raise DatasetError(f"{path}: {names['outputs']} commands joints {c_names}, {names['joint_states']} has {j_names}")
     c_vel = c_vel[:, [c_names.index(n) for n in j_names]]
-    _check_finite(path, names["inputs"], w_t, wrench, WRENCH_NAMES)
+    _check_finite(path, names["inputs"], w_t, wrench, WRENCH_NAMES, limit=MAX_READING)   # as the filter
     _check_finite(path, names["outputs"], c_t, c_vel, [f"{n}/velocity" for n in j_names])
     _check_finite(path, names["joint_states"], j_t, j_pos, [f"{n}/position" for n in j_names])
     w_t, wrench = _sorted(w_t, wrench)

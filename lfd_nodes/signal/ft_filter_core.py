@@ -119,6 +119,16 @@ def make_design(name: str, fs: float):
     raise ValueError(f"filter must be 'default', 'thesis' or 'none', got {name!r}")
 
 
+#: Largest |force| (N) or |torque| (N m) a raw sample may carry. A real sensor saturates at its
+#: calibrated range (ours: ±290 N, ±20 N m at most, lfd_nodes.sim.ft_sensor); a sample beyond
+#: this is a corrupted one, and let into the filter's history it would swamp the compensated
+#: wrench for the filter's length (a 1e200 N sample left ~1e145 N after 20 s, by cancellation).
+MAX_READING = 1e6
+#: Largest |joint position| (rad) or |joint velocity| (rad/s) a joint state may carry, for the same
+#: reason (the velocities enter the compensation's inertial terms).
+MAX_JOINT = 1e3
+
+
 class FTFilterCore:
     """Raw wrench + joint state → compensated wrench in base-aligned axes.
 
@@ -159,10 +169,16 @@ class FTFilterCore:
         qdot = np.asarray(qdot, dtype=float)
         if not _finite6(raw):
             raise InputRejected(f"raw wrench is not 6 finite numbers: {raw.tolist()}")
+        if np.max(np.abs(raw)) > MAX_READING:
+            raise InputRejected(f"raw wrench beyond any F/T sensor's range (|value| > {MAX_READING:g} N or N m): "
+                                f"{raw.tolist()}")
         n = self._n_joints
         if not (q.shape == (n,) and qdot.shape == (n,) and all(map(math.isfinite, q.tolist()))
                 and all(map(math.isfinite, qdot.tolist()))):
             raise InputRejected(f"joint state without {n} finite positions and velocities")
+        if max(np.max(np.abs(q)), np.max(np.abs(qdot))) > MAX_JOINT:
+            raise InputRejected(f"joint state beyond any arm's (|position| or |velocity| > {MAX_JOINT:g} rad, "
+                                f"rad/s): positions {q.tolist()}, velocities {qdot.tolist()}")
         R, _, J = self.kinematics.sensor_frame(q)
         twist = J @ qdot
         if self._tare_n < self.tare_samples:
