@@ -87,6 +87,17 @@ def test_target_clipped_to_the_step_bound_and_the_joint_limits():
     assert out[-1][5] == pytest.approx(0.5 + 2.0 * 1.0 * 0.01)
 
 
+def test_a_joint_reading_beyond_its_limit_is_named():
+    # the controller refuses such a reading (zero velocity) instead of stepping the model on it
+    p = NextPositionPolicy(hmm(), spec(), velocity_limits=np.full(6, 1.0),
+                           position_limits=(np.full(6, -1.0), np.full(6, 0.52)))
+    assert p.joints_problem(np.full(6, 0.5)) is None
+    assert p.joints_problem(np.r_[np.full(5, 0.5), 0.6]) is None          # within the soft margin
+    reason = p.joints_problem(np.r_[0.5, 1e6, np.full(4, 0.5)])
+    assert reason.startswith("joint_states joint_2 = 1e+06 rad is outside its limits [-1.000, 0.520]")
+    assert NextPositionPolicy(hmm(), spec(), velocity_limits=np.full(6, 1.0)).joints_problem(np.full(6, 1e6)) is None
+
+
 def test_non_finite_output_holds_instead_of_sending_nan():
     m = hmm()
     p = NextPositionPolicy(m, spec(), velocity_limits=np.full(6, 100.0))

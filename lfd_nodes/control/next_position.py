@@ -231,6 +231,11 @@ class PerceptionGMRa:
         return self.h @ (self._mu_out + np.einsum("koi,ki->ko", self._regression, diff))
 
 
+#: rad a measured joint may lie beyond its limit before the reading is refused (the sim's joint
+#: limits are soft: a joint pushed against one passes it by a few mrad).
+JOINT_LIMIT_MARGIN = 0.1
+
+
 class NextPositionPolicy:
     """``(wrench, q)`` samples at the control rate → held ``q(t+1)`` target.
 
@@ -290,6 +295,7 @@ class NextPositionPolicy:
             self.upper = np.full(len(self.joint_names), np.inf)
         else:
             self.lower, self.upper = (np.array(x, dtype=float) for x in position_limits)
+        self._arm_lower, self._arm_upper = self.lower.copy(), self.upper.copy()
         if spec.q_range is not None:      # the demonstrations' range (+ margin) bounds the targets too
             self.lower[self._cols] = np.maximum(self.lower[self._cols], spec.q_range[0])
             self.upper[self._cols] = np.minimum(self.upper[self._cols], spec.q_range[1])
@@ -401,6 +407,18 @@ class NextPositionPolicy:
         if tick % self.period_ticks == self.period_ticks - 1:
             self._step_model()
         return self.target
+
+    def joints_problem(self, q) -> str | None:
+        """Why the measured joint positions ``q`` (rad, ``joint_names`` order) cannot be the arm's,
+        or None: a joint more than :data:`JOINT_LIMIT_MARGIN` beyond its limit (a corrupted
+        reading; stepping the model on it would command the joint limits)."""
+        q = np.asarray(q, dtype=float)
+        out = np.flatnonzero((q < self._arm_lower - JOINT_LIMIT_MARGIN) | (q > self._arm_upper + JOINT_LIMIT_MARGIN))
+        if out.size == 0:
+            return None
+        j = int(out[0])
+        return (f"joint_states {self.joint_names[j]} = {q[j]:.6g} rad is outside its limits "
+                f"[{self._arm_lower[j]:.3f}, {self._arm_upper[j]:.3f}] (+- {JOINT_LIMIT_MARGIN} rad)")
 
     def _step_model(self):
         x_w = self._latest if self.spec.decimation == "sample" else self._sum / self._count

@@ -293,7 +293,10 @@ class ControllerNode(Node):
                 rejection = Rejection("joints", f"joint_states lacks some of {list(ARM_JOINTS)}: "
                                       f"names {list(names)}", answer=True)
             else:
-                if all(math.isfinite(v) for v in q):
+                problem = self.policy.joints_problem(q) if all(math.isfinite(v) for v in q) else None
+                if problem is not None:
+                    rejection = Rejection("joints", problem, answer=True)
+                elif all(math.isfinite(v) for v in q):
                     target = self.policy.update(stamp_ns, wrench, q)
                     self._note_nonfinite(stamp_ns)
                     if self.watchdog.feed(stamp_ns):
