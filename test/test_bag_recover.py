@@ -238,3 +238,21 @@ def test_recover_never_overwrites_a_bag(bags, tmp_path, capsys):
     assert cut.read_bytes() == buf[: len(buf) // 2]
     assert main(["recover", str(cut), str(precious), "--force"]) == 3
     assert _indexed_messages(precious) > 0 and not list(tmp_path.glob("*.partial-*"))
+
+
+def test_recover_steps_over_a_chunk_that_fails_its_crc(bags, tmp_path):
+    # one damaged chunk in the middle costs its own messages only (it used to cost the rest of the bag)
+    buf = bytearray(bags["chunked"].read_bytes())
+    chunks = [(o, e) for o, op, e in _record_offsets(bytes(buf)) if op == rec.CHUNK]
+    assert len(chunks) > 3
+    o, e = chunks[1]
+    buf[e - 10] ^= 0xFF                                   # inside the chunk's records, not its length
+    src = tmp_path / "flipped.mcap"
+    src.write_bytes(bytes(buf))
+    whole = recover_bag(bags["chunked"], tmp_path / "whole.mcap")
+    result = recover_bag(src, tmp_path / "out.mcap")
+    assert result.exit_code == 3 and "1 chunk(s) stepped over" in result.reason, result.reason
+    assert result.bytes_lost == e - o
+    in_chunk = whole.messages - result.messages
+    assert 0 < in_chunk < whole.messages / len(chunks) * 2          # about one chunk's messages
+    assert _indexed_messages(result.output) == result.messages and check_bag(result.output) == []

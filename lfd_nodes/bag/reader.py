@@ -93,6 +93,11 @@ class Bag:
         self._metadata_records = None
         self._scanned = False
         self._allow_truncated = allow_truncated
+        # (offset, bytes, reason) of the chunks a stream read stepped over: only ``stream=True``
+        # (recover) steps over a chunk whose payload fails its CRC or does not decompress, when
+        # the record around it is whole, so one bad chunk costs its own messages, not the rest
+        self.skipped_chunks = []
+        self._skip_bad_chunks = stream
         self.header = self._read_header()
         self._data_end = len(buf)
         if stream:
@@ -219,7 +224,13 @@ class Bag:
                 elif opcode == rec.METADATA:
                     metadata.append(record)
                 elif in_chunk is None:
-                    data = rec.chunk_records(buf, record, path, offset)
+                    try:
+                        data = rec.chunk_records(buf, record, path, offset)
+                    except BagCorruptError as exc:
+                        if not self._skip_bad_chunks:
+                            raise
+                        self.skipped_chunks.append((offset, body_end - offset, str(exc)))
+                        continue
                     self._buffers.append(data)
                     self._scan_records(data, 0, len(data), len(self._buffers) - 1, offset, metadata)
             elif opcode in (rec.DATA_END, rec.FOOTER) and in_chunk is None:

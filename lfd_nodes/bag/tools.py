@@ -444,9 +444,14 @@ def recover_bag(src, dst=None, *, force=False):
         has_footer = True
     except BagCorruptError:
         has_footer = False
-    input_complete = bag.truncated_at is None and has_footer
-    lost = len(buf) - bag.truncated_at if bag.truncated_at is not None else 0
+    skipped = bag.skipped_chunks
+    input_complete = bag.truncated_at is None and has_footer and not skipped
+    lost = (len(buf) - bag.truncated_at if bag.truncated_at is not None else 0) + sum(n for _, n, _ in skipped)
     reason = bag.stop_reason or ("the input was complete" if input_complete else "every data record was complete; the summary was rebuilt")
+    if skipped:
+        reason = (f"{len(skipped)} chunk(s) stepped over, their messages lost ("
+                  + "; ".join(f"{n} bytes at byte {o}: {why}" for o, n, why in skipped[:3])
+                  + (f"; and {len(skipped) - 3} more" if len(skipped) > 3 else "") + "); " + reason)
     channel_map = {}
     partial = f"{dst}.partial-{os.getpid()}"
     try:
