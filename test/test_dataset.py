@@ -60,16 +60,22 @@ def _joint_template():
 
 
 def write_bag(path, wrench, cmd_vel, q, *, split="train", index=0, rig="ball_in_box", ns="",
-              cmd_delay=0, task=True, skip_topics=(), t0_ns=T0_NS, seed=0, wrench_frame="ft_sensor_base_aligned"):
+              cmd_delay=0, task=True, skip_topics=(), t0_ns=T0_NS, seed=0, wrench_frame="ft_sensor_base_aligned",
+              still_recording=False):
     """One demonstration bag at 1 kHz: compensated wrench, joint command (velocity), joint states.
 
     With ``task`` it also holds ground truth on ``task/...`` (a String event and a point),
     which the learner must never read. The command topic starts ``cmd_delay`` ticks late.
+    ``still_recording``: the ``lfd_demo`` record is written first with outcome ``recording`` (as the
+    recorder does at its start) and never again.
     """
     n = len(wrench)
     wt, jt = _wrench_template(wrench_frame), _joint_template()
     nan6 = [float("nan")] * 6
     with BagWriter(path) as bag:
+        if still_recording:
+            bag.write_metadata("lfd_demo", DemoMetadata(rig=rig, index=index, split=split, seed=seed,
+                                                        start_ns=t0_ns).to_record())
         ch = {}
         for topic, kind in (("ft_sensor/compensated", WRENCH), ("robot/joint_command", JSTATE),
                             ("joint_states", JSTATE), ("task/events", "std_msgs/msg/String"),
@@ -94,9 +100,10 @@ def write_bag(path, wrench, cmd_vel, q, *, split="train", index=0, rig="ball_in_
             if "task/events" in ch and k % 500 == 0:
                 event.data = json.dumps({"event": "phase", "stamp_ns": stamp})
                 bag.write(ch["task/events"], stamp, serialize_message(event))
-        meta = DemoMetadata(rig=rig, index=index, split=split, seed=seed, outcome="success",
-                            start_ns=t0_ns, end_ns=t0_ns + (n - 1) * DT_NS)
-        bag.write_metadata("lfd_demo", meta.to_record())
+        if not still_recording:
+            meta = DemoMetadata(rig=rig, index=index, split=split, seed=seed, outcome="success",
+                                start_ns=t0_ns, end_ns=t0_ns + (n - 1) * DT_NS)
+            bag.write_metadata("lfd_demo", meta.to_record())
 
 
 def ramps(n, seed=0):
@@ -283,3 +290,25 @@ def test_a_wrench_beyond_any_sensors_range_is_refused_by_name(tmp_path):
     with pytest.raises(DatasetError, match=r"message 100 .* has 1e\+200 in Fz; 1 message\(s\) are not finite "
                                            r"or beyond ±1e\+06"):
         load_dataset(tmp_path, rate_hz=50.0)
+
+
+def test_a_recovered_bag_is_named_in_the_datasets_notes(tmp_path):
+    # a recording cut short and recovered (as recover_advice says) is learned from, and said so
+    from lfd_nodes.bag.tools import recover_bag
+
+    rng = np.random.default_rng(0)
+    n = 2000
+    for i in range(2):
+        write_bag(tmp_path / f"src_{i}.mcap", rng.normal(size=(n, 6)), 0.1 * rng.normal(size=(n, 6)),
+                  rng.normal(size=(n, 6)), index=i, still_recording=(i == 1))
+    data = tmp_path / "ds"
+    data.mkdir()
+    (data / "demo_000.mcap").write_bytes((tmp_path / "src_0.mcap").read_bytes())
+    raw = (tmp_path / "src_1.mcap").read_bytes()
+    (tmp_path / "cut.mcap").write_bytes(raw[: len(raw) * 2 // 3])
+    result = recover_bag(tmp_path / "cut.mcap", data / "demo_001.mcap")
+    assert result.exit_code == 3
+    ds = load_dataset(data, rate_hz=50.0)
+    assert ds.n_demos == 2 and len(ds.notes) == 1
+    assert ds.notes[0].startswith(f"demo_001.mcap was recovered from a cut recording ({result.bytes_lost} bytes lost")
+    assert "its outcome was never written" in ds.notes[0]

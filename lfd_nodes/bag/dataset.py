@@ -97,6 +97,10 @@ class Dataset:
         SHA-256 (hex) of each bag file.
     metadata : tuple of DemoMetadata
         The ``lfd_demo`` record of each bag.
+    notes : tuple of str
+        What a learner should say about the bags it learns from: each bag rewritten by
+        ``recover`` from a cut recording (bytes lost, its outcome if never written), which may
+        end before its task did (:func:`recovery_note`).
     """
 
     inputs: np.ndarray
@@ -113,6 +117,7 @@ class Dataset:
     bags: tuple
     sha256: tuple
     metadata: tuple
+    notes: tuple = ()
 
     @property
     def n_demos(self) -> int:
@@ -132,6 +137,20 @@ class Dataset:
 def recover_advice(path) -> str:
     return (f"run `scripts/bag.sh recover {path} OUT.mcap` (or `python -m lfd_nodes.bag recover {path} OUT.mcap`) "
             "and put the recovered bag in the dataset instead")
+
+
+def recovery_note(path, bag, meta) -> str | None:
+    """A line about a bag that ``recover`` rewrote from a cut recording, or None: the bytes lost
+    and, when the recording never wrote its outcome, that it may end before its task did."""
+    info = bag.metadata.get("lfd_recovery")
+    if not info:
+        return None
+    lost = info.get("bytes_lost", "?")
+    if str(lost) == "0":
+        return None
+    unfinished = "; its outcome was never written, so it may end before its task did" \
+        if meta.outcome in ("", "recording", None) else ""
+    return f"{Path(path).name} was recovered from a cut recording ({lost} bytes lost{unfinished})"
 
 
 def is_forbidden_topic(name: str) -> bool:
@@ -346,7 +365,7 @@ def load_dataset(folder, *, split="train", rate_hz, inputs=topic_names.FT_COMPEN
     paths = sorted(folder.glob("*.mcap"))
     if not paths:
         raise DatasetError(f"{folder}: no *.mcap bags in the dataset folder")
-    kept, splits_seen = [], {}
+    kept, splits_seen, notes = [], {}, []
     for path in paths:
         bag, sha = open_demo_bag(path)
         try:
@@ -360,6 +379,9 @@ def load_dataset(folder, *, split="train", rate_hz, inputs=topic_names.FT_COMPEN
         if rig is not None and meta.rig != rig:
             raise DatasetError(f"{path}: a {meta.rig!r} demonstration in a dataset learned for rig {rig!r}")
         kept.append((path, bag, sha, meta))
+        note = recovery_note(path, bag, meta)
+        if note:
+            notes.append(note)
     if not kept:
         seen = ", ".join(f"{n} {s!r}" for s, n in sorted(splits_seen.items()))
         raise DatasetError(f"{folder}: no bag of split {split!r} among {len(paths)} bag(s) ({seen})")
@@ -383,7 +405,7 @@ def load_dataset(folder, *, split="train", rate_hz, inputs=topic_names.FT_COMPEN
         input_names=WRENCH_NAMES, output_names=tuple(f"{j}/velocity" for j in joints), joint_names=joints,
         rate_hz=rate_hz, decimation=decimation, topics=names,
         bags=tuple(str(p) for p, _, _, _ in kept), sha256=tuple(s for _, _, s, _ in kept),
-        metadata=tuple(m for _, _, _, m in kept),
+        metadata=tuple(m for _, _, _, m in kept), notes=tuple(notes),
     )
 
 

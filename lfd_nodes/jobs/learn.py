@@ -511,6 +511,8 @@ def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_ra
                 rate_window_s=rate_window_s, output_joints=None if output_joints is None else list(output_joints))
     data = load_training_data(folder, rate_hz=rate_hz, **load)
     progress(f"{data.n_demos} demonstration(s), {data.n_samples} samples at {data.rate_hz:g} Hz from {folder}")
+    for note in data.notes:
+        progress(f"note: {note}")
     if np.ptp(data.outputs, axis=0).max() == 0:
         raise LearnError(f"{folder}: the commanded joint velocities ({data.topics['outputs']}) are constant in every "
                          "demonstration: there is no motion to learn")
@@ -587,6 +589,7 @@ def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_ra
             "bags": [{"name": Path(p).name, "sha256": s, "index": m.index, "split": m.split, "seed": m.seed,
                       "outcome": m.outcome, "recorded_by": m.software_version, "config_hash": m.config_hash}
                      for p, s, m in zip(data.bags, data.sha256, data.metadata)],
+            "dataset_notes": list(data.notes),
             "config": config,
             "config_hash": config_hash(config),
             "git_sha": git_sha(),

@@ -442,6 +442,8 @@ def learn_pouring(dataset_folder, out_dir, *, rate_hz=DEFAULT_RATE_HZ, n_states_
     data = load_dataset(folder, split="train", rate_hz=rate_hz, rig="pouring")
     names = list(data.input_names)
     progress(f"{data.n_demos} execution(s), {data.n_samples} samples at {data.rate_hz:g} Hz from {folder}")
+    for note in data.notes:
+        progress(f"note: {note}")
     drinks = [drink_sequences(data.q[s], rate_hz=data.rate_hz) for s in data.demo_slices()]
     if not any(drinks):
         raise LearnPouringError(f"{folder}: no drink found in the joint trajectories (no excursion of "
@@ -483,7 +485,7 @@ def learn_pouring(dataset_folder, out_dir, *, rate_hz=DEFAULT_RATE_HZ, n_states_
         "bags": [{"name": Path(p).name, "sha256": s, "index": m.index, "split": m.split, "seed": m.seed,
                   "operator_profile": m.operator_profile, "task_parameter": m.task_parameter}
                  for p, s, m in zip(data.bags, data.sha256, data.metadata)],
-        "git_sha": git_sha(), "lfd_nodes_version": __version__}
+        "dataset_notes": list(data.notes), "git_sha": git_sha(), "lfd_nodes_version": __version__}
     start = {"hold_s": START_HOLD_S, "definition": "the reproduction holds still for hold_s from the episode "
              "start (the compensation filter settles from its reset; the PHMM's θ window), then runs GMRa"}
     common = {"model_format": MODEL_FORMAT, "start": start, "model_format_version": MODEL_FORMAT_VERSION, "rig": "pouring",
