@@ -189,7 +189,9 @@ def bag_frames(bag_path, fps: float = 25.0):
     objects = {}
     for topic, (kind, _) in RIG_VIEWS[rig]["objects"].items():
         if topic.lstrip("/") not in {c.lstrip("/") for c in bag.topics}:
-            raise ValueError(f"{bag_path}: no {topic} messages: cannot place the {rig} task object")
+            unknown = "" if "rig" in meta else " (the bag has no lfd_demo metadata, so its rig is unknown: " \
+                "taken for ball_in_box)"
+            raise ValueError(f"{bag_path}: no {topic} messages: cannot place the {rig} task object{unknown}")
         ts, vals = [], []
         for m in bag.decoded([topic]):
             ts.append(m.log_time_ns)
