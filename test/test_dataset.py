@@ -269,24 +269,26 @@ def test_loader_on_a_real_recording_of_the_arm_rig(tmp_path):
     assert np.abs(d.outputs).max() > 0, "the scripted operator commanded no motion"
 
 
+def _noise_bag(path, n=400, wrench=None, seed=0, **kw):
+    """A demonstration bag of noise (``wrench`` replaces the wrench); ``kw`` goes to :func:`write_bag`."""
+    rng = np.random.default_rng(seed)
+    w = rng.normal(size=(n, 6)) if wrench is None else wrench
+    write_bag(path, w, 0.1 * rng.normal(size=(n, 6)), rng.normal(size=(n, 6)), **kw)
+
+
 def test_a_wrench_in_the_wrong_frame_is_refused_by_name(tmp_path):
     # the compensated wrench must be in base-aligned axes (DESIGN.md §2); one in the sensor's own
     # frame would train a silently wrong model
-    rng = np.random.default_rng(0)
-    n = 400
-    write_bag(tmp_path / "demo_000.mcap", rng.normal(size=(n, 6)), 0.1 * rng.normal(size=(n, 6)),
-              rng.normal(size=(n, 6)), wrench_frame="ft_sensor")
+    _noise_bag(tmp_path / "demo_000.mcap", wrench_frame="ft_sensor")
     with pytest.raises(DatasetError, match=r"ft_sensor/compensated is in frame 'ft_sensor' \(400 messages\), "
                                            r"expected 'ft_sensor_base_aligned'"):
         load_dataset(tmp_path, rate_hz=50.0)
 
 
 def test_a_wrench_beyond_any_sensors_range_is_refused_by_name(tmp_path):
-    rng = np.random.default_rng(0)
-    n = 400
-    wrench = rng.normal(size=(n, 6))
+    wrench = np.random.default_rng(1).normal(size=(400, 6))
     wrench[100, 2] = 1e200
-    write_bag(tmp_path / "demo_000.mcap", wrench, 0.1 * rng.normal(size=(n, 6)), rng.normal(size=(n, 6)))
+    _noise_bag(tmp_path / "demo_000.mcap", wrench=wrench)
     with pytest.raises(DatasetError, match=r"message 100 .* has 1e\+200 in Fz; 1 message\(s\) are not finite "
                                            r"or beyond ±1e\+06"):
         load_dataset(tmp_path, rate_hz=50.0)
@@ -296,11 +298,8 @@ def test_a_recovered_bag_is_named_in_the_datasets_notes(tmp_path):
     # a recording cut short and recovered (as recover_advice says) is learned from, and said so
     from lfd_nodes.bag.tools import recover_bag
 
-    rng = np.random.default_rng(0)
-    n = 2000
     for i in range(2):
-        write_bag(tmp_path / f"src_{i}.mcap", rng.normal(size=(n, 6)), 0.1 * rng.normal(size=(n, 6)),
-                  rng.normal(size=(n, 6)), index=i, still_recording=(i == 1))
+        _noise_bag(tmp_path / f"src_{i}.mcap", n=2000, seed=i, index=i, still_recording=(i == 1))
     data = tmp_path / "ds"
     data.mkdir()
     (data / "demo_000.mcap").write_bytes((tmp_path / "src_0.mcap").read_bytes())
