@@ -119,3 +119,7 @@ def test_rerender_keeps_what_it_cannot_recompute_and_names_a_bad_folder(tmp_path
     (tmp_path / "summary.json").write_text('{"trials": {')
     assert ep.main(["--report-only", "--results", str(tmp_path)]) == 1
     assert "summary.json: not a pouring summary (JSONDecodeError" in capsys.readouterr().err
+    for bad in ('{"trials": {}, "learning": {}}', "[1, 2]"):        # no teacher; not an object
+        (tmp_path / "summary.json").write_text(bad)
+        assert ep.main(["--report-only", "--results", str(tmp_path)]) == 1
+        assert "summary.json: not a pouring summary" in capsys.readouterr().err

@@ -694,8 +694,10 @@ def rerender_report(results) -> Path:
                               "with summary.json and models/)")
     try:
         s = json.loads(path.read_text())
-        trials, learning = s["trials"], s["learning"]
-    except (ValueError, KeyError, TypeError) as e:
+        trials, learning, teacher = s["trials"], s["learning"], s["teacher"]
+        s.setdefault("notes", [])
+        s.setdefault("figures", {})
+    except (ValueError, KeyError, TypeError, AttributeError) as e:
         raise ReportOnlyError(f"{path}: not a pouring summary ({type(e).__name__}: {e}); the report cannot be "
                               "made from it") from None
     if first_state_figure(s, results / "first_state.png") is not None:
@@ -710,7 +712,7 @@ def rerender_report(results) -> Path:
     models_there = all((results / "models" / f"{m}.npz").exists() for m in ("hmm", "phmm"))
     if ("hmm_state_bands" not in learning or (learning["hmm_state_bands"] is None and models_there)
             or any("state_entries" not in o for r in trials.values() for o in r)):
-        for key, value in state_analysis(results, trials, s["teacher"], s["notes"]).items():
+        for key, value in state_analysis(results, trials, teacher, s["notes"]).items():
             if value is not None or learning.get(key) is None:
                 learning[key] = value          # a table computed before is never replaced by nothing
     write_summary(path, s)
