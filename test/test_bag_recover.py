@@ -256,3 +256,23 @@ def test_recover_steps_over_a_chunk_that_fails_its_crc(bags, tmp_path):
     in_chunk = whole.messages - result.messages
     assert 0 < in_chunk < whole.messages / len(chunks) * 2          # about one chunk's messages
     assert _indexed_messages(result.output) == result.messages and check_bag(result.output) == []
+
+
+def test_info_on_a_damaged_or_recovered_bag_says_so(bags, tmp_path):
+    from lfd_nodes.bag.tools import format_info
+
+    buf = bytearray(bags["chunked"].read_bytes())
+    chunks = [(o, e) for o, op, e in _record_offsets(bytes(buf)) if op == rec.CHUNK]
+    buf[chunks[1][1] - 10] ^= 0xFF
+    bad = tmp_path / "flipped.mcap"
+    bad.write_bytes(bytes(buf))
+    info = bag_info(bad)                       # it used to refuse the whole bag
+    text = format_info(info)
+    assert info["damaged"] and "Damaged:" in text and "CRC" in text and " - Hz" in text
+    assert sum(t["count"] for t in info["topics"].values()) == info["messages"]
+    recover_bag(bad, tmp_path / "r.mcap")
+    assert "yes (written by recover:" in format_info(bag_info(tmp_path / "r.mcap"))
+    whole = bytes(bags["chunked"].read_bytes())
+    footerless = tmp_path / "nofooter.mcap"
+    footerless.write_bytes(whole[: [o for o, op, e in _record_offsets(whole) if op == rec.DATA_END][0]])
+    assert "every record is whole but the summary is missing" in format_info(bag_info(footerless))

@@ -59,9 +59,15 @@ def bag_info(path):
         bag = open_bag(path)
     except BagTruncatedError:
         bag = open_bag(path, allow_truncated=True)
-    topics = {}
+    topics, damaged = {}, None
     for name, info in bag.topics.items():
-        times, _ = bag.payloads(name)
+        try:
+            times, _ = bag.payloads(name)
+        except BagCorruptError as exc:   # a damaged chunk: the summary's count, no rate; `check` names it
+            damaged = damaged or str(exc)
+            topics[name] = {"type": info.msg_type, "count": info.count, "rate_hz": None,
+                            "offered_qos": info.offered_qos}
+            continue
         span = (int(times.max()) - int(times.min())) / 1e9 if len(times) > 1 else 0.0
         topics[name] = {
             "type": info.msg_type,
@@ -82,21 +88,38 @@ def bag_info(path):
         "duration_s": (bag.end_ns - bag.start_ns) / 1e9,
         "topics": topics,
         "metadata": bag.metadata,
+        "damaged": damaged,
     }
+
+
+def _completeness(info) -> str:
+    """The info's "Complete:" line: yes (and whether it was recovered, with the bytes lost), or why not."""
+    if not info["complete"]:
+        where = (f"stopped at byte {info['truncated_at']}" if info["truncated_at"] is not None
+                 else "every record is whole but the summary is missing")
+        return f"NO — {where}; run `python -m lfd_nodes.bag recover`"
+    recovered = info["metadata"].get("lfd_recovery")
+    if recovered and str(recovered.get("bytes_lost", "0")) != "0":
+        return f"yes (written by recover: {recovered['bytes_lost']} bytes of its source lost)"
+    return "yes"
 
 
 def format_info(info):
     """Human-readable lines for :func:`bag_info`'s dict."""
     lines = [
         f"Bag:        {info['path']} ({info['size_bytes'] / 1e6:.2f} MB, profile {info['profile']!r}, {info['library']})",
-        f"Complete:   {'yes' if info['complete'] else 'NO — stopped at byte %s; run `python -m lfd_nodes.bag recover`' % info['truncated_at']}",
+        f"Complete:   {_completeness(info)}",
         f"Duration:   {info['duration_s']:.3f} s  ({info['start_ns'] / 1e9:.3f} .. {info['end_ns'] / 1e9:.3f} s)",
         f"Messages:   {info['messages']}",
         "Topics:",
     ]
+    if info.get("damaged"):
+        lines.insert(-1, f"Damaged:    {info['damaged']}; the counts below are the summary's "
+                         "(`python -m lfd_nodes.bag check` / `recover`)")
     width = max([len(t) for t in info["topics"]] + [5])
     for name, t in info["topics"].items():
-        lines.append(f"  {name:<{width}}  {t['type']:<34} {t['count']:>9} msgs  {t['rate_hz']:>9.1f} Hz")
+        rate = "-" if t["rate_hz"] is None else f"{t['rate_hz']:.1f}"
+        lines.append(f"  {name:<{width}}  {t['type']:<34} {t['count']:>9} msgs  {rate:>9} Hz")
     demo = info["metadata"].get(RECORD_NAME)
     if demo is not None:
         lines.append(f"Metadata {RECORD_NAME}:")
