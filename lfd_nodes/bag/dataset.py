@@ -139,6 +139,12 @@ def recover_advice(path) -> str:
             "and put the recovered bag in the dataset instead")
 
 
+def check_rig(path, meta, rig) -> None:
+    """Refuse a demonstration of another rig by name (``rig`` None: any rig)."""
+    if rig is not None and meta.rig != rig:
+        raise DatasetError(f"{path}: a {meta.rig!r} demonstration in a dataset learned for rig {rig!r}")
+
+
 def recovery_note(path, bag, meta) -> str | None:
     """A line about a bag that ``recover`` rewrote from a cut recording, or None: the bytes lost
     and, when the recording never wrote its outcome, that it may end before its task did."""
@@ -376,8 +382,7 @@ def load_dataset(folder, *, split="train", rate_hz, inputs=topic_names.FT_COMPEN
         if split is not None and meta.split != split:
             bag.close()
             continue
-        if rig is not None and meta.rig != rig:
-            raise DatasetError(f"{path}: a {meta.rig!r} demonstration in a dataset learned for rig {rig!r}")
+        check_rig(path, meta, rig)
         kept.append((path, bag, sha, meta))
         note = recovery_note(path, bag, meta)
         if note:

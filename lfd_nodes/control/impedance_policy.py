@@ -524,8 +524,7 @@ class ImpedancePolicy:
             if stamp_ns - leg_stamp_ns > self.stale_ns:
                 return self._disengage(f"leg pose {(stamp_ns - leg_stamp_ns) * 1e-6:.0f} ms old "
                                        f"(limit {self.limits.stale_s * 1e3:g} ms)")
-        with np.errstate(over="ignore"):
-            self._sum += w
+        self._sum += w          # (1 kHz: no errstate here; a sum that overflows is caught at the period's end)
         self._count += 1
         if self._count >= self.period_ticks:
             with np.errstate(over="ignore", invalid="ignore"):

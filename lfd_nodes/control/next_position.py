@@ -295,7 +295,8 @@ class NextPositionPolicy:
             self.upper = np.full(len(self.joint_names), np.inf)
         else:
             self.lower, self.upper = (np.array(x, dtype=float) for x in position_limits)
-        self._arm_lower, self._arm_upper = self.lower.copy(), self.upper.copy()
+        # the arm's limits widened by the margin, as Python floats for a per-tick check (joints_problem)
+        self._q_bounds = list(zip((self.lower - JOINT_LIMIT_MARGIN).tolist(), (self.upper + JOINT_LIMIT_MARGIN).tolist()))
         if spec.q_range is not None:      # the demonstrations' range (+ margin) bounds the targets too
             self.lower[self._cols] = np.maximum(self.lower[self._cols], spec.q_range[0])
             self.upper[self._cols] = np.minimum(self.upper[self._cols], spec.q_range[1])
@@ -412,13 +413,11 @@ class NextPositionPolicy:
         """Why the measured joint positions ``q`` (rad, ``joint_names`` order) cannot be the arm's,
         or None: a joint more than :data:`JOINT_LIMIT_MARGIN` beyond its limit (a corrupted
         reading; stepping the model on it would command the joint limits)."""
-        q = np.asarray(q, dtype=float)
-        out = np.flatnonzero((q < self._arm_lower - JOINT_LIMIT_MARGIN) | (q > self._arm_upper + JOINT_LIMIT_MARGIN))
-        if out.size == 0:
-            return None
-        j = int(out[0])
-        return (f"joint_states {self.joint_names[j]} = {q[j]:.6g} rad is outside its limits "
-                f"[{self._arm_lower[j]:.3f}, {self._arm_upper[j]:.3f}] (+- {JOINT_LIMIT_MARGIN} rad)")
+        for j, (v, (lo, hi)) in enumerate(zip(q, self._q_bounds)):
+            if not lo <= v <= hi:
+                return (f"joint_states {self.joint_names[j]} = {float(v):.6g} rad is outside its limits "
+                        f"[{lo + JOINT_LIMIT_MARGIN:.3f}, {hi - JOINT_LIMIT_MARGIN:.3f}] (+- {JOINT_LIMIT_MARGIN} rad)")
+        return None
 
     def _step_model(self):
         x_w = self._latest if self.spec.decimation == "sample" else self._sum / self._count

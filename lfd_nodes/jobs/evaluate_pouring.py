@@ -685,8 +685,9 @@ def first_state_figure(s, path) -> Path | None:
 
 
 def rerender_report(results) -> Path:
-    """Write ``report.md`` (and ``first_state.png``) again from ``results/summary.json`` and nothing else:
-    the same trials, no new run (``--report-only``)."""
+    """Write ``report.md`` (and ``first_state.png``) again from ``results/summary.json``: the same
+    trials, no new run (``--report-only``); what the summary lacks of the state analysis is added
+    from the results' models and trial bags (:func:`state_analysis`), and nothing it holds is lost."""
     results = Path(results)
     path = results / "summary.json"
     if not path.is_file():

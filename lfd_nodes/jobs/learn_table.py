@@ -76,7 +76,8 @@ from pathlib import Path
 
 import numpy as np
 
-from lfd_nodes.bag.dataset import WRENCH_NAMES, DatasetError, check_wrench_frames, is_forbidden_topic, open_demo_bag
+from lfd_nodes.bag.dataset import (WRENCH_NAMES, DatasetError, check_rig, check_wrench_frames, is_forbidden_topic,
+                                 open_demo_bag)
 from lfd_nodes.control.impedance_policy import ImpedanceModel, model_columns
 from lfd_nodes.learning.errors import LearningError
 from lfd_nodes.learning.model_io import save_model
@@ -223,8 +224,7 @@ def load_table_dataset(folder, *, rate_hz=DEFAULT_RATE_HZ, split="train", fk=Non
     for path in paths:
         bag, sha = open_demo_bag(path)
         meta = read_demo_metadata(bag)
-        if meta.rig != "table_assembly":      # as lfd_nodes.bag.dataset.load_dataset: by name, before any topic
-            raise DatasetError(f"{path}: a {meta.rig!r} demonstration in a dataset learned for rig 'table_assembly'")
+        check_rig(path, meta, "table_assembly")       # by name, before any topic
         if split is not None and meta.split != split:
             continue
         topics = list(bag.topics)

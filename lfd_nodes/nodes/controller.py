@@ -293,16 +293,15 @@ class ControllerNode(Node):
                 rejection = Rejection("joints", f"joint_states lacks some of {list(ARM_JOINTS)}: "
                                       f"names {list(names)}", answer=True)
             else:
-                problem = self.policy.joints_problem(q) if all(math.isfinite(v) for v in q) else None
-                if problem is not None:
+                if not all(math.isfinite(v) for v in q):
+                    rejection = Rejection("non_finite", f"non-finite joint positions {q}", answer=True)
+                elif (problem := self.policy.joints_problem(q)) is not None:
                     rejection = Rejection("joints", problem, answer=True)
-                elif all(math.isfinite(v) for v in q):
+                else:
                     target = self.policy.update(stamp_ns, wrench, q)
                     self._note_nonfinite(stamp_ns)
                     if self.watchdog.feed(stamp_ns):
                         self.get_logger().info(f"input resumed at {stamp_ns} ns")
-                else:
-                    rejection = Rejection("non_finite", f"non-finite joint positions {q}", answer=True)
         if rejection is not None:
             self._log_rejection(stamp_ns, rejection)
             if not rejection.answer:

@@ -34,10 +34,10 @@ from lfd_nodes.signal.filters import design_default, design_thesis_cls
 CALIBRATION_VERSION = 1
 
 
-def _finite6(x: np.ndarray) -> bool:
-    """``x`` has shape (6,) and no inf or NaN (on Python floats: cheaper
-    than a numpy reduction over six values, on the 1 kHz path)."""
-    return x.shape == (6,) and all(map(math.isfinite, x.tolist()))
+def _bounded(values: list, limit: float) -> bool:
+    """Every value finite and within ``±limit`` (on Python floats: cheaper than a numpy reduction
+    over six values, on the 1 kHz path; NaN fails ``abs(v) <= limit`` too)."""
+    return all(abs(v) <= limit for v in values)
 
 
 class InputRejected(ValueError):
@@ -167,18 +167,19 @@ class FTFilterCore:
         raw = np.asarray(raw, dtype=float)
         q = np.asarray(q, dtype=float)
         qdot = np.asarray(qdot, dtype=float)
-        if not _finite6(raw):
-            raise InputRejected(f"raw wrench is not 6 finite numbers: {raw.tolist()}")
-        if np.max(np.abs(raw)) > MAX_READING:
-            raise InputRejected(f"raw wrench beyond any F/T sensor's range (|value| > {MAX_READING:g} N or N m): "
-                                f"{raw.tolist()}")
+        raw_l = raw.tolist()
+        if raw.shape != (6,) or not _bounded(raw_l, MAX_READING):
+            if raw.shape == (6,) and all(map(math.isfinite, raw_l)):
+                raise InputRejected(f"raw wrench beyond any F/T sensor's range (|value| > {MAX_READING:g} N or "
+                                    f"N m): {raw_l}")
+            raise InputRejected(f"raw wrench is not 6 finite numbers: {raw_l}")
         n = self._n_joints
-        if not (q.shape == (n,) and qdot.shape == (n,) and all(map(math.isfinite, q.tolist()))
-                and all(map(math.isfinite, qdot.tolist()))):
+        q_l, qdot_l = q.tolist(), qdot.tolist()
+        if not (q.shape == (n,) and qdot.shape == (n,) and _bounded(q_l, MAX_JOINT) and _bounded(qdot_l, MAX_JOINT)):
+            if q.shape == (n,) and qdot.shape == (n,) and all(map(math.isfinite, q_l + qdot_l)):
+                raise InputRejected(f"joint state beyond any arm's (|position| or |velocity| > {MAX_JOINT:g} rad, "
+                                    f"rad/s): positions {q_l}, velocities {qdot_l}")
             raise InputRejected(f"joint state without {n} finite positions and velocities")
-        if max(np.max(np.abs(q)), np.max(np.abs(qdot))) > MAX_JOINT:
-            raise InputRejected(f"joint state beyond any arm's (|position| or |velocity| > {MAX_JOINT:g} rad, "
-                                f"rad/s): positions {q.tolist()}, velocities {qdot.tolist()}")
         R, _, J = self.kinematics.sensor_frame(q)
         twist = J @ qdot
         if self._tare_n < self.tare_samples:
