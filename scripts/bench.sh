@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Run every benchmark under bench/ and print one table (figure, target, value,
+# Run the benchmarks listed below (bench_teacher_ball_in_box.py, diag_*, proto_* and offline_* are run
+# on their own) and print one table (figure, target, value,
 # pass/fail) with the machine it ran on. Long: the realtime graph alone runs
 # 60 s of sim time. Run it on an otherwise idle machine.
 #   scripts/bench.sh [--quick]     --quick: 10 s realtime, 5 s lockstep
@@ -12,7 +13,7 @@ out="$(mktemp -d)"
 # Some benches need the ball-in-box tool calibration (made once, ~30 s).
 [[ -f data/calibration/ball_in_box.json ]] || "$LFD_PY" -m lfd_nodes.jobs.calibrate --rig ball_in_box >&2
 status=0
-for b in bench/bench_graph.py bench/bench_graph_trial.py bench/bench_graph_publish.py bench/bench_bag.py bench/bench_filter.py bench/bench_compensation.py bench/bench_filter_bags.py bench/bench_tick_costs.py bench/bench_sim_pouring.py bench/bench_hmm.py bench/bench_gmra.py; do
+for b in bench/bench_graph.py bench/bench_sim_table_assembly.py bench/bench_graph_trial.py bench/bench_graph_publish.py bench/bench_bag.py bench/bench_filter.py bench/bench_compensation.py bench/bench_filter_bags.py bench/bench_tick_costs.py bench/bench_sim_pouring.py bench/bench_hmm.py bench/bench_gmra.py; do
   [[ -f "$b" ]] || continue
   echo "== $b" >&2
   args=()

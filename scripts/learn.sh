@@ -3,7 +3,7 @@
 #   scripts/learn.sh ball_in_box <dataset> [--out models/ball_in_box/<name>.npz] [--rate HZ] [--states 2:10]
 #                    [--states-cap 20] [--selection mifs_u|threshold] [--k 3] [--phi 0.4] [--seed 0]
 #                    [--no-sensitivity]                          (also the arm rig; lfd_nodes.jobs.learn)
-#   scripts/learn.sh pouring <dataset> [--out-dir models/pouring/<name>] [--rate 5] [--states 2-10]
+#   scripts/learn.sh pouring <dataset> [--out-dir models/pouring/<name>] [--rate 5] [--states 2:10]
 #                    [--states-cap 20] [--k 3] [--seed 0] [--hmm-sequences drinks|executions]
 #                                                                (hmm.npz + phmm.npz; lfd_nodes.jobs.learn_pouring)
 #   scripts/learn.sh table_assembly <dataset> [--out models/table_assembly/<name>] [--rate HZ]
@@ -19,6 +19,10 @@ if [[ $# -lt 2 && "${1:-}" != "-h" && "${1:-}" != "--help" ]]; then
 fi
 case "$1" in
   pouring) shift; exec "$LFD_PY" -m lfd_nodes.jobs.learn_pouring "$@" ;;
-  table_assembly) shift; dataset="$1"; shift; exec "$LFD_PY" -m lfd_nodes.jobs.learn_table --dataset "$dataset" "$@" ;;
+  table_assembly)
+    shift
+    # learn_table takes the dataset as --dataset; `learn.sh table_assembly --help` goes straight through.
+    if [[ "$1" == "-h" || "$1" == "--help" ]]; then exec "$LFD_PY" -m lfd_nodes.jobs.learn_table --help; fi
+    dataset="$1"; shift; exec "$LFD_PY" -m lfd_nodes.jobs.learn_table --dataset "$dataset" "$@" ;;
   *) exec "$LFD_PY" -m lfd_nodes.jobs.learn "$@" ;;
 esac

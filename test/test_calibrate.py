@@ -87,3 +87,22 @@ def test_calibration_file_problems_are_named(tmp_path):
     path.write_text(json.dumps(d))
     with pytest.raises(CalibrationError, match="field 'mass' = 'abc' is not a number"):
         Calibration.load(path)
+
+
+def test_ft_filter_node_without_a_calibration_says_so_in_one_line(tmp_path):
+    # the node process itself: exit 1, one FATAL line naming the file and the command for this rig,
+    # no traceback (a fresh clone's first `scripts/rig.sh ball_in_box` met a 16-line one)
+    import os
+    import subprocess
+    import sys
+
+    from graph_util import fresh_domain_id
+
+    missing = tmp_path / "no_calibration.json"
+    env = {**os.environ, "ROS_DOMAIN_ID": str(fresh_domain_id())}
+    r = subprocess.run([sys.executable, "-m", "lfd_nodes.nodes.ft_filter", "--ros-args", "-p", "rig:=ball_in_box",
+                        "-p", f"calibration_file:={missing}"], capture_output=True, text=True, env=env, timeout=60)
+    out = r.stdout + r.stderr
+    assert r.returncode == 1, out
+    assert f"cannot start: calibration file {missing} does not exist; run scripts/calibrate.sh ball_in_box" in out
+    assert "Traceback" not in out, out

@@ -31,8 +31,8 @@ def test_trial_graphs_start_longest_expected_first():
 def test_the_cli_names_a_bad_range_and_an_interrupt_without_a_traceback(tmp_path, monkeypatch, capsys):
     from lfd_nodes.jobs import evaluate_ball_in_box as ev
 
-    assert ev.main([str(tmp_path), "--states", "2-10"]) == 2
-    assert "--states must be LO:HI" in capsys.readouterr().err
+    assert ev.main([str(tmp_path), "--states", "10:2"]) == 2
+    assert "--states: states '10:2' is not a range 'MIN:MAX'" in capsys.readouterr().err
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt

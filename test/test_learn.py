@@ -216,7 +216,7 @@ def test_learned_outputs_are_the_filtered_commands_and_the_header_says_so(phases
 
 
 def test_bad_settings_and_datasets_fail_clearly(phases, tmp_path, capsys):
-    assert parse_states("2:10") == (2, 10) and parse_states("5") == (5, 5)
+    assert parse_states("2:10") == (2, 10) and parse_states("5") == (5, 5) and parse_states("2-10") == (2, 10)
     for bad in ("5:2", "0:3", "a:b", "1:2:3"):
         with pytest.raises(LearnError, match="states"):
             parse_states(bad)
@@ -342,6 +342,9 @@ def test_learn_script_sends_each_rig_to_its_learner(tmp_path):
         r = subprocess.run([str(ROOT / "scripts" / "learn.sh"), rig, missing], capture_output=True, text=True,
                            timeout=120)
         assert r.returncode == 1 and r.stderr.startswith(who) and "no_such_dataset" in r.stderr, (rig, r.stderr)
+        h = subprocess.run([str(ROOT / "scripts" / "learn.sh"), rig, "--help"], capture_output=True, text=True,
+                           timeout=120)
+        assert h.returncode == 0 and h.stdout.startswith(f"usage: {who[:-1]}.py"), (rig, h.stdout, h.stderr)
     assert not any(tmp_path.iterdir())
 
 

@@ -69,7 +69,7 @@ from lfd_nodes.eval.report import json_default
 from lfd_nodes.eval.trials import trials_command
 from lfd_nodes.jobs.parallel import run_processes
 from lfd_nodes.eval.methods import LABELS, LEARNED, METHODS, build_models
-from lfd_nodes.jobs.learn import DEFAULT_STATES_CAP
+from lfd_nodes.jobs.learn import DEFAULT_STATES_CAP, LearnError, parse_states
 
 DEFAULT_CAP_S = 20.0
 TRIAL_SEED = 5000
@@ -380,9 +380,9 @@ def main(argv=None) -> int:
     ap.add_argument("--no-sensitivity", action="store_true")
     a = ap.parse_args(argv)
     try:
-        lo, hi = (int(x) for x in a.states.split(":"))
-    except ValueError:
-        print(f"evaluate: --states must be LO:HI (two whole numbers, e.g. 2:10), got {a.states!r}", file=sys.stderr)
+        lo, hi = parse_states(a.states)
+    except LearnError as e:
+        print(f"evaluate: --states: {e}", file=sys.stderr)
         return 2
     methods = tuple(m for m in a.methods.split(",") if m)
     unknown = [m for m in methods if m not in METHODS]

@@ -176,9 +176,10 @@ class LearnError(LearningError):
 
 # ----------------------------------------------------------------------------- parsing
 def parse_states(text) -> tuple:
-    """``"2:10"`` → ``(2, 10)`` (inclusive), ``"5"`` → ``(5, 5)``; a 2-sequence is checked as is."""
+    """``"2:10"`` (or ``"2-10"``, the pouring learner's old spelling) → ``(2, 10)`` (inclusive),
+    ``"5"`` → ``(5, 5)``; a 2-sequence is checked as is. Both learners parse ``--states`` here."""
     if isinstance(text, str):
-        parts = text.split(":")
+        parts = text.replace("-", ":", 1).split(":") if ":" not in text else text.split(":")
         try:
             lo, hi = (int(parts[0]), int(parts[-1])) if len(parts) in (1, 2) else (None, None)
         except ValueError:

@@ -246,7 +246,7 @@ import numpy as np
 from lfd_nodes import __version__
 from lfd_nodes.bag.dataset import DatasetError, load_dataset
 from lfd_nodes.bag.metadata import config_hash, git_sha
-from lfd_nodes.jobs.learn import DEFAULT_STATES_CAP, HMM_SETTINGS, _selection_tables, bic_sweep, standardise
+from lfd_nodes.jobs.learn import DEFAULT_STATES_CAP, HMM_SETTINGS, _selection_tables, bic_sweep, parse_states, standardise
 from lfd_nodes.learning.errors import LearningError
 from lfd_nodes.learning.errors import ConvergenceWarning
 from lfd_nodes.learning.hmm import GaussianHMM, left_to_right_init
@@ -586,7 +586,8 @@ def main(argv=None) -> int:
     ap.add_argument("dataset", type=Path)
     ap.add_argument("--out-dir", type=Path, default=None, help="default models/pouring/<dataset name>")
     ap.add_argument("--rate", type=float, default=DEFAULT_RATE_HZ, help="learning rate, Hz")
-    ap.add_argument("--states", default=f"{DEFAULT_STATES[0]}-{DEFAULT_STATES[1]}", help="HMM BIC range lo-hi")
+    ap.add_argument("--states", default=f"{DEFAULT_STATES[0]}:{DEFAULT_STATES[1]}",
+                    help="numbers of states the HMM's BIC sweep tries, MIN:MAX (as the ball-in-box learner)")
     ap.add_argument("--states-cap", type=int, default=DEFAULT_STATES_CAP,
                     help="extend the BIC sweep up to this many states when its lowest BIC is at the "
                          "range's top (0: keep to the range)")
@@ -597,8 +598,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     out = a.out_dir or ROOT / "models" / "pouring" / a.dataset.resolve().name
     try:
-        lo, hi = (int(x) for x in a.states.split("-"))
-        report = learn_pouring(a.dataset, out, rate_hz=a.rate, n_states_range=(lo, hi), k=a.k, seed=a.seed,
+        report = learn_pouring(a.dataset, out, rate_hz=a.rate, n_states_range=parse_states(a.states), k=a.k, seed=a.seed,
                                hmm_sequences=a.hmm_sequences, states_cap=a.states_cap)
     except (DatasetError, LearningError, ValueError) as e:
         print(f"learn_pouring: {e}", file=sys.stderr)

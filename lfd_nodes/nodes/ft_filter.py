@@ -29,7 +29,7 @@ from lfd_nodes.bag.cdr_fast import JointStateView, wrench_template, wrench_view
 from lfd_nodes.nodes import qos
 from lfd_nodes.nodes.runtime import (ExactStampSync, NodeLoop, run_node, spin_reporting_stalls,
                                      wait_for_matched_subscribers)
-from lfd_nodes.signal.ft_filter_core import Calibration, FTFilterCore, InputRejected
+from lfd_nodes.signal.ft_filter_core import Calibration, CalibrationError, FTFilterCore, InputRejected
 from lfd_nodes.sim import kinematics_for
 
 
@@ -57,7 +57,12 @@ class FTFilterNode(Node):
         path = g("calibration_file") or default_calibration_path(g("rig"))
         kinematics = kinematics_for(g("rig"))
         self.joint_names = tuple(kinematics.joint_names)
-        self.core = FTFilterCore(Calibration.load(path, rig=g("rig")), kinematics,
+        try:
+            calibration = Calibration.load(path, rig=g("rig"))
+        except CalibrationError as e:  # missing, corrupt or another rig's: one line, as the controller's model
+            self.get_logger().fatal(f"cannot start: {e}")
+            raise SystemExit(1) from None
+        self.core = FTFilterCore(calibration, kinematics,
                                  filter_name=g("filter"), tare_samples=int(g("tare_samples")))
         self.get_logger().info(
             f"tool from {path}: {self.core.calibration.tool.mass:.3f} kg; filter {g('filter')} "

@@ -73,7 +73,7 @@ class Calibration:
             d = json.loads(path.read_text())
         except FileNotFoundError:
             raise CalibrationError(f"calibration file {path} does not exist; run "
-                                   "scripts/calibrate.sh <rig> to identify the tool") from None
+                                   f"scripts/calibrate.sh {rig or '<rig>'} to identify the tool") from None
         except (OSError, json.JSONDecodeError, UnicodeDecodeError) as e:
             raise CalibrationError(f"calibration file {path} is unreadable: {e}") from None
         if not isinstance(d, dict) or d.get("format") != "lfd_nodes.tool_calibration":
