@@ -41,3 +41,22 @@ def test_pairs_within_one_demo_do_not_count_and_bad_input_is_rejected():
     x[0, 3] = np.nan
     with pytest.raises(ValueError):
         aliasing_statistic(x, y, [300], sigma=1e-3)
+
+
+def test_the_command_prints_a_row_per_delta_and_names_a_missing_folder(tmp_path, capsys):
+    # the shell form the README names, on a recorded-format dataset whose phases P0 and P3 feel the
+    # same and call for different commands (test_learn's dataset): aliased pairs are found, and a
+    # larger delta can only lower the fraction
+    from test_learn import write_phase_dataset
+    from lfd_nodes.eval.aliasing import dataset_aliasing, main
+
+    folder = write_phase_dataset(tmp_path / "run0")
+    assert main([str(folder), "--delta", "0.05", "5"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    rows = [line.split(" | ") for line in out[2:]]
+    assert [r[0] for r in rows] == ["0.05", "5"]
+    small, large = (float(r[1]) for r in rows)
+    r_small, r_large = dataset_aliasing(folder, deltas=(0.05, 5.0))
+    assert r_small.n_pairs > 0 and small == round(r_small.fraction, 3) and large <= small
+    assert main([str(tmp_path / "none")]) == 1
+    assert "none" in capsys.readouterr().err

@@ -28,9 +28,15 @@ Choices, stated once:
   listed inputs say little about the action at all, and a policy of those
   inputs alone has little to work with — a history (the HMM's state) must
   carry the rest.
+
+From the shell, on a dataset folder (every split, resampled to ``--rate``)::
+
+    .venv/bin/python -m lfd_nodes.eval.aliasing data/ball_in_box/g0 --rate 50 --delta 0.05 0.2 0.5
 """
 from __future__ import annotations
 
+import argparse
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -89,3 +95,45 @@ def aliasing_statistic(inputs, outputs, lengths, *, sigma: float, columns=(3, 4)
     diff = np.linalg.norm(Y[pairs[:, 0]] - Y[pairs[:, 1]], axis=1)
     n_aliased = int(np.count_nonzero(diff > delta))
     return AliasingResult(n_aliased / len(pairs), int(len(pairs)), n_aliased, radius, delta, baseline)
+
+
+#: The rate the dataset is resampled to before pairs are sought: the learner's default
+#: (:mod:`lfd_nodes.jobs.learn`), so the statistic describes the data the learner sees.
+DEFAULT_RATE_HZ = 50.0
+
+
+def dataset_aliasing(folder, *, rate_hz: float = DEFAULT_RATE_HZ, deltas=(0.05,)) -> list:
+    """:func:`aliasing_statistic` of a ball-in-box dataset folder (every split) at ``rate_hz``,
+    one :class:`AliasingResult` per ``delta``, with σ the raw sensor's torque noise."""
+    from lfd_nodes.bag.dataset import load_dataset
+    from lfd_nodes.sim.ft_sensor import FTSensorSpec
+
+    ds = load_dataset(folder, split=None, rate_hz=rate_hz)
+    sigma = FTSensorSpec().noise_sigma[3]
+    return [aliasing_statistic(ds.inputs, ds.outputs, ds.lengths, sigma=sigma, delta=d) for d in deltas]
+
+
+def main(argv=None) -> int:
+    from lfd_nodes.bag.errors import BagError
+
+    ap = argparse.ArgumentParser(description="Perceptual aliasing of a ball-in-box dataset (module docstring).")
+    ap.add_argument("dataset", help="folder of demonstration bags")
+    ap.add_argument("--rate", type=float, default=DEFAULT_RATE_HZ, help=f"Hz (default {DEFAULT_RATE_HZ:g})")
+    ap.add_argument("--delta", type=float, nargs="+", default=[0.05], help="rad/s (default 0.05)")
+    a = ap.parse_args(argv)
+    try:
+        results = dataset_aliasing(a.dataset, rate_hz=a.rate, deltas=a.delta)
+    except (BagError, ValueError) as e:
+        print(f"aliasing: {e}", file=sys.stderr)
+        return 1
+    r0 = results[0]
+    print(f"{a.dataset}: {r0.n_pairs} pairs from different demonstrations with |dTx|,|dTy| < 2 sigma "
+          f"({r0.radius:.4f} N m) at {a.rate:g} Hz")
+    print("delta rad/s | aliased fraction | random pairs")
+    for r in results:
+        print(f"{r.delta:g} | {r.fraction:.3f} | {r.baseline_fraction:.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

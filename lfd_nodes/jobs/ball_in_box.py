@@ -27,12 +27,13 @@ from pathlib import Path
 
 import numpy as np
 
+from lfd_nodes.eval import aliasing
 from lfd_nodes.launch import ROOT, LaunchError
 
 TIME_CAP_S = 40.0          # a demonstration that has not got the ball out by then failed
 N_POSITIONS = 10
 PROFILES = ("careful", "brisk", "novice")
-ALIASING_RATE_HZ = 50.0    # the learner's default rate (lfd_nodes.jobs.learn)
+ALIASING_RATE_HZ = aliasing.DEFAULT_RATE_HZ    # the learner's default rate (lfd_nodes.jobs.learn)
 
 
 def dataset_plan(demos_per_position: int = 4):
@@ -66,19 +67,15 @@ def ensure_calibration(rig: str = "ball_in_box") -> Path:
 
 def dataset_statistics(folder: Path) -> dict:
     """Successes, durations and the aliasing statistic, from the bags alone."""
-    from lfd_nodes.bag.dataset import load_dataset
     from lfd_nodes.bag.reader import open_bag
-    from lfd_nodes.eval.aliasing import aliasing_statistic
-    from lfd_nodes.sim.ft_sensor import FTSensorSpec
+    from lfd_nodes.eval.aliasing import dataset_aliasing
 
     outcomes, durations = [], []
     for path in sorted(folder.glob("*.mcap")):
         meta = open_bag(path).metadata.get("lfd_demo", {})
         outcomes.append(meta.get("outcome", ""))
         durations.append((int(meta.get("end_ns", 0)) - int(meta.get("start_ns", 0))) * 1e-9)
-    ds = load_dataset(folder, split=None, rate_hz=ALIASING_RATE_HZ)
-    sigma = FTSensorSpec().noise_sigma[3]
-    alias = aliasing_statistic(ds.inputs, ds.outputs, ds.lengths, sigma=sigma)
+    alias, = dataset_aliasing(folder, rate_hz=ALIASING_RATE_HZ)
     d = np.asarray(durations)
     return {
         "successes": int(sum(o == "success" for o in outcomes)),
@@ -86,7 +83,7 @@ def dataset_statistics(folder: Path) -> dict:
         "duration_s": {"median": round(float(np.median(d)), 3), "min": round(float(d.min()), 3),
                        "max": round(float(d.max()), 3)} if d.size else {},
         "time_cap_s": TIME_CAP_S,
-        "aliasing": {**alias.as_dict(), "columns": ["Tx", "Ty"], "sigma": sigma,
+        "aliasing": {**alias.as_dict(), "columns": ["Tx", "Ty"], "sigma": alias.radius / 2.0,
                      "rate_hz": ALIASING_RATE_HZ},
     }
 
