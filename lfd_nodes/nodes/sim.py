@@ -13,8 +13,9 @@ Pacing (DESIGN.md §3):
 - ``lockstep``: as fast as the graph answers; at tick k the command stamped
   t_{k-d} (``command_delay_ticks`` = d) is applied, waiting for it if it has
   not arrived (the first command of a run up to ``start_timeout_s``: a controller
-  may hold it until every subscriber matched). A wait longer than ``lockstep_timeout_s`` is logged, the last
-  command is held, and the episode is marked non-deterministic.
+  may hold it until every subscriber matched). A wait longer than ``lockstep_timeout_s`` is logged, the
+  input's safe value is applied for that tick (``rig.hold_input``, as for a stale realtime command), and
+  the episode is marked non-deterministic.
 
 Command inputs: one per name in the rig's ``accepts`` (:data:`INPUT_TOPICS`):
 ``robot/joint_command`` (JointState), ``robot/wrench_command``,
@@ -24,7 +25,7 @@ message is rejected with a throttled logged reason; in lockstep the inputs
 named by ``lockstep_inputs`` (default ``auto``: the joint command on a
 joint-commanded rig, else every accepted input with a matched publisher
 when the graph is complete) are applied at tick k with the stamp k−d,
-waited for, and held on a timeout; in realtime the newest message is
+waited for, and replaced by the safe value on a timeout; in realtime the newest message is
 applied at once, and one older than ``command_timeout_s`` is replaced by
 the rig's safe value (``rig.hold_input``: joints hold, the impedance arm
 goes compliant, the people let go).
@@ -617,7 +618,13 @@ class SimNode(Node):
                     for inp in waited:
                         value = self._wait_for_command(inp, due)
                         if value is None:
+                            # No command for this tick (late, rejected, or its sender gone): the
+                            # input's safe value, as a stale one gets in realtime. Holding the last
+                            # command instead kept a velocity or a force acting (a dead
+                            # controller's last F_d pushed the table on, uncorrected).
                             deterministic = False
+                            inp.apply(inp.hold())
+                            inp.held = None
                         else:
                             inp.held = value
                         self._drop_commands_before(inp, due)
@@ -692,7 +699,7 @@ class SimNode(Node):
             if remaining <= 0:
                 self.get_logger().warning(
                     f"lockstep: no {inp.topic} stamped {due_ns} ns after "
-                    f"{timeout_s} s; holding the last command, episode marked "
+                    f"{timeout_s} s; applying its safe value, episode marked "
                     "non-deterministic")
                 return None
             self.loop.spin_once(min(remaining, 0.05))
