@@ -68,8 +68,10 @@ def test_reproduction_with_the_impedance_controller(tmp_path):
     data, _, _ = dataset(n_demos=4, seed=1, n_compliant=60, n_stiff=60)
     model, _ = fit_impedance_model(data, selected=[3, 4], frames=("robot", "leg"), n_init=1)
     path = save_model(tmp_path / "model.npz", model)
+    # the leg-frame gate off: this synthetic model's leg frames lie far from the rig's legs, and with
+    # the gate its influence was removed on every tick (F_d = 0 throughout, measured)
     s = run_reproduction(tmp_path / "trials", path, [{"leg": 1}], [{"scenario": "assemble"}],
-                         seed=5, cap_s=DURATION_S)
+                         seed=5, cap_s=DURATION_S, leg_gate=1.0)
     assert not s["problems"] and s["losses"] == 0, s
     bag, counts = _counts(tmp_path / "trials" / "trial_000.mcap")
     n = int(round(DURATION_S / 0.001))
@@ -81,3 +83,12 @@ def test_reproduction_with_the_impedance_controller(tmp_path):
     assert np.all(np.isfinite(wc)) and np.all(wc[:, 3:] == 0)
     assert np.linalg.norm(wc[:, :3], axis=1).max() <= 60.0 + 1e-9
     assert json.loads(bag.metadata["lfd_demo"]["losses"]).get("deterministic", False)
+    # the controller commanded what the model says: the policy replayed offline over the bag's own
+    # inputs gives the recorded commands, and they are not all zero (a controller that sent F_d = 0
+    # throughout passed every check above)
+    from lfd_nodes.control.impedance_policy import PolicyLimits
+    from lfd_nodes.eval.table_assembly import read_trial, replay_trial
+
+    replay = replay_trial(read_trial(tmp_path / "trials" / "trial_000.mcap"), model, PolicyLimits(leg_gate=1.0))
+    assert replay["command_mismatch_n"] < 1e-6, replay["command_mismatch_n"]
+    assert np.abs(wc[:, :3]).max() > 1.0, np.abs(wc[:, :3]).max()

@@ -344,6 +344,9 @@ class ControllerNode(Node):
         return self.late + (sync.stale if sync is not None else 0)
 
     def close(self):
+        if self.cfg.mode == "impedance":   # its inputs and answers are counted by ImpedanceIO
+            self.get_logger().info(f"{self.impedance.summary()}, {self._late_total()} late samples dropped")
+            return
         self.get_logger().info(
             f"answered {self.answered} input samples ({self.rejected} rejected, {self._late_total()} late "
             "ones dropped: of a previous episode, or of a tick already answered), "

@@ -29,6 +29,13 @@ wires it:
 Every refusal (wrong frame, missing joints, non-finite values, a stale leg
 pose) is answered with F_d = 0 (compliant) and logged at most once a second
 per kind.
+
+No watchdog timer here (CHOICE): this mode answers input ticks and nothing else, so when the
+wrench or the joint states stop, no command is sent at all, and the sim gives
+``robot/wrench_command`` its safe value, the arm compliant (``rig.hold_input``), after
+``command_timeout_s`` of sim time in realtime or ``lockstep_timeout_s`` in lockstep
+(``test/test_graph_sim_inputs.py``). A timer publishing F_d = 0 from here would add a second
+writer of the same safe state, one that a dead controller process cannot run anyway.
 """
 from __future__ import annotations
 
