@@ -17,6 +17,7 @@ import time
 
 import pytest
 
+from graph_util import fresh_domain_pair, range_end_domains
 from lfd_nodes.netns import NETWORK_ONLY_ENV, TestNetwork
 
 WINDOW_S = 0.5
@@ -101,21 +102,24 @@ def _check(r: dict, x: int, y: int) -> None:
     assert r["other_publishers"] == 0, f"domain {y} discovered the publisher of domain {x}: {r}"
 
 
-# Adjacent ids share nothing: each domain has its own port block (250 apart).
-DOMAIN_PAIRS = [(21, 22), (7, 101)]
+# Adjacent ids share nothing: each domain has its own port block (250 apart); nor do the two ends
+# of the range the tests use. Both fresh for each test, never a domain a job here uses
+# (graph_util: LFD_TEST_AVOID_DOMAINS).
+DOMAIN_PAIRS = {"adjacent": fresh_domain_pair, "range ends": range_end_domains}
 
 
 @pytest.mark.parametrize("transports", ["default", "UDPv4"])
 def test_domains_isolated_on_one_host(transports):
     extra = {} if transports == "default" else NETWORK_ONLY_ENV
-    x, y = DOMAIN_PAIRS[0]
+    x, y = fresh_domain_pair()
     with TestNetwork(1, tag="iso1") as net:
         (h,) = net.hosts
         _check(_run_pair(h, h, x, y, _env(extra)), x, y)
 
 
-@pytest.mark.parametrize("x,y", DOMAIN_PAIRS)
-def test_domains_isolated_across_hosts(x, y):
+@pytest.mark.parametrize("pair", DOMAIN_PAIRS)
+def test_domains_isolated_across_hosts(pair):
+    x, y = DOMAIN_PAIRS[pair]()
     with TestNetwork(2, tag="iso2") as net:
         a, b = net.hosts
         before = b.counters()

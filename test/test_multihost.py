@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from graph_util import fresh_domain_id, fresh_domain_pair
 from lfd_nodes.bag.reader import open_bag
 from lfd_nodes.jobs.record import RELAYED, TEACHERS, WATCHED
 from lfd_nodes.launch import Graph, LaunchError, NodeSpec
@@ -29,12 +30,6 @@ SEED = 11
 DURATION_S = 1.0
 TICKS = int(DURATION_S * 1000)
 COMPARED = ("/joint_states", "/ft_sensor/raw", "/robot/joint_command")
-
-
-def safe_domain_id() -> int:
-    """A domain id in 1..101 (the range whose Fast DDS ports stay below Linux's
-    ephemeral ports, docs/multihost.md), spread by pid."""
-    return 1 + (os.getpid() * 13) % 101
 
 
 def _wait_for_finished_bags(log: Path, n: int, timeout_s: float = 20.0) -> None:
@@ -108,7 +103,7 @@ def payloads(path: Path) -> dict:
 
 
 def test_arm_split_across_two_hosts_matches_single_host(tmp_path):
-    domain = safe_domain_id()
+    domain = fresh_domain_id()
     with TestNetwork(1, tag="ref") as single:
         host = single.hosts[0]
         run_rig("arm", tmp_path / "single", {"sim": host, "recorder": host, "haptic": host}, {}, domain)
@@ -184,7 +179,7 @@ def test_ball_in_box_split_across_two_hosts_matches_single_host(tmp_path):
     compensated wrench and the operator's commands come back, and the sim
     waits for each command in lockstep. Every recorded data topic equals a
     single-host run with the same seed, byte for byte."""
-    domain = safe_domain_id()
+    domain = fresh_domain_id()
     params = {"ft_filter": {"calibration_file": str(nominal_calibration(tmp_path / "cal.json"))}}
     sim = {"initial_conditions": json.dumps([{"position": 3}])}
     kw = dict(episodes=1, duration_s=BIB_DURATION_S, sim_extra=sim, node_params=params)
@@ -279,7 +274,7 @@ def _probe_env(**extra):
 
 @pytest.mark.parametrize("mode", ["SUBNET multicast", "LOCALHOST + static peers"])
 def test_hosts_discover_each_other(mode):
-    x = safe_domain_id()
+    x, _ = fresh_domain_pair()   # x + 1: the domain that must hear nothing
     with TestNetwork(2, tag="disc") as net:
         a, b = net.hosts
         env_a, env_b = _probe_env(), _probe_env()
@@ -299,7 +294,7 @@ def test_hosts_discover_each_other(mode):
 def test_localhost_range_does_not_reach_the_other_host():
     """LOCALHOST without peers: a listener on the publisher's host hears it
     (the control), one on the other host, listening longer, hears nothing."""
-    x = safe_domain_id()
+    x, _ = fresh_domain_pair()   # x + 1: the domain that must hear nothing
     with TestNetwork(2, tag="loc") as net:
         a, b = net.hosts
         env = _probe_env(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
