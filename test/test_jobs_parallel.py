@@ -73,3 +73,20 @@ except KeyboardInterrupt:
                 os.kill(int(pid_file.read_text()), signal.SIGKILL)
             except ProcessLookupError:
                 pass
+
+
+def test_a_job_and_its_trial_graphs_keep_to_the_safe_domains():
+    # a picked domain leaves room for the trial graphs; a job set to 100 wraps its graphs to 101, 1,
+    # 2, ... (they went to 101..109, whose Fast DDS ports meet Linux's ephemeral ports)
+    from lfd_nodes.jobs.record import MAX_SAFE_DOMAIN, TRIAL_DOMAINS, ensure_domain_id, trial_domain
+
+    for pid in (0, 89, 90, 91, 100, 12345):
+        env = {}
+        own = ensure_domain_id(env, pid=pid)
+        assert env["ROS_DOMAIN_ID"] == str(own) and 1 <= own <= MAX_SAFE_DOMAIN - TRIAL_DOMAINS
+        assert all(own < trial_domain(own, k) <= MAX_SAFE_DOMAIN for k in range(TRIAL_DOMAINS))
+    assert ensure_domain_id({"ROS_DOMAIN_ID": "100"}) == 100
+    assert [trial_domain(100, k) for k in range(4)] == [101, 1, 2, 3]
+    assert [trial_domain(61, k) for k in range(3)] == [62, 63, 64]   # as before for every job that fits
+    graphs = [trial_domain(37, k) for k in range(MAX_SAFE_DOMAIN - 1)]
+    assert len(set(graphs)) == len(graphs) and 37 not in graphs

@@ -68,6 +68,7 @@ import numpy as np
 from lfd_nodes.eval.report import json_default
 from lfd_nodes.eval.trials import trials_command
 from lfd_nodes.jobs.parallel import run_processes
+from lfd_nodes.jobs.record import ensure_domain_id, trial_domain
 from lfd_nodes.eval.methods import LABELS, LEARNED, METHODS, build_models
 from lfd_nodes.jobs.learn import DEFAULT_STATES_CAP, LearnError, parse_states
 
@@ -113,12 +114,6 @@ PHYSICS_NOTE = (
     "the walls, the force along the box (Fx); with the calibrated bias (no tare with the ball inside) "
     "these components say where the ball is. Fz and the moment about the vertical axis do not move with the "
     "ball's place on a level floor.")
-
-
-def _domain_base() -> int:
-    from lfd_nodes.jobs.record import ensure_domain_id
-
-    return ensure_domain_id() + 1
 
 
 def run_evaluation(dataset_folder, results_dir, *, methods=METHODS, trials_per_position=3, n_random=20,
@@ -195,7 +190,7 @@ def run_evaluation(dataset_folder, results_dir, *, methods=METHODS, trials_per_p
         out.mkdir(parents=True)
         (out / REUSE_KEY_FILE).write_text(json.dumps(key, indent=1))
         argv = trials_command(m, out, plan_path, paths[m] if m in LEARNED else None)
-        env = dict(os.environ, ROS_DOMAIN_ID=str(_domain_base() + k))
+        env = dict(os.environ, ROS_DOMAIN_ID=str(trial_domain(ensure_domain_id(), k)))
         jobs.append((m, argv, env, results / f"trials_{m}.log"))
     t1 = time.monotonic()
     codes = run_processes(jobs, parallel, progress)

@@ -211,7 +211,7 @@ def run_evaluation(dataset, results, *, parallel=2, command="", progress=print) 
     from lfd_nodes.bag.dataset import load_dataset
     from lfd_nodes.bag.metadata import git_sha
     from lfd_nodes.jobs.learn_pouring import drink_sequences, learn_pouring, pouring_columns
-    from lfd_nodes.jobs.record import ensure_domain_id
+    from lfd_nodes.jobs.record import ensure_domain_id, trial_domain
     from lfd_nodes.learning.model_io import load_model, save_model
 
     sha = git_sha()   # read at the start: a commit made during an hour-long run is not the code that ran it
@@ -251,7 +251,6 @@ def run_evaluation(dataset, results, *, parallel=2, command="", progress=print) 
     sets = plan_sets(teacher)
     trials_dir = results / "trials"
     own = ensure_domain_id()
-    base = own + 1
     jobs, plans = [], {}
     for b, (bottle, items) in enumerate(sets.items()):
         plan = {"bottle": bottle, "initial_conditions": [{"fill_ml": f} for _, f in items],
@@ -269,7 +268,7 @@ def run_evaluation(dataset, results, *, parallel=2, command="", progress=print) 
             argv = [sys.executable, "-m", "lfd_nodes.jobs.evaluate_pouring", "--trials", "--model",
                     str(models_dir / f"{m}.npz"), "--out", str(out), "--plan", str(pp)]
             # one graph at a time: every graph in the job's own domain (base + i could be another user's)
-            env = dict(os.environ, ROS_DOMAIN_ID=str(own if parallel == 1 else base + 2 * b + m_i))
+            env = dict(os.environ, ROS_DOMAIN_ID=str(own if parallel == 1 else trial_domain(own, 2 * b + m_i)))
             jobs.append((name, argv, env, results / f"trials_{name}.log"))
     t1 = time.monotonic()
     codes = run_processes(jobs, parallel, progress)

@@ -105,16 +105,35 @@ class EpisodeMonitor:
         uninstall_signal_handlers()
 
 
-def ensure_domain_id(env=os.environ) -> int:
+#: The highest domain whose Fast DDS ports (7400 + 250 d and up) stay below Linux's ephemeral
+#: ports (32768 on): docs/multihost.md.
+MAX_SAFE_DOMAIN = 101
+#: Domains a job may take after its own, one per trial graph (ball-in-box: one per method, 8;
+#: pouring: 4): a domain picked for the job leaves room for them below MAX_SAFE_DOMAIN.
+TRIAL_DOMAINS = 10
+
+
+def ensure_domain_id(env=os.environ, pid: int | None = None) -> int:
     """The domain a simulated rig runs in: ``ROS_DOMAIN_ID`` if set, else one
-    picked from the process id (1..101) and set, so a job run on a machine
-    with another rig in the default domain 0 does not hear it (DESIGN.md §2:
-    one rig per domain)."""
+    picked from the process id (1..91, room for the trial graphs'
+    :func:`trial_domain`) and set, so a job run on a machine with another rig
+    in the default domain 0 does not hear it (DESIGN.md §2: one rig per
+    domain)."""
     if not env.get("ROS_DOMAIN_ID"):
-        env["ROS_DOMAIN_ID"] = str(1 + os.getpid() % 101)
+        pid = os.getpid() if pid is None else pid
+        env["ROS_DOMAIN_ID"] = str(1 + pid % (MAX_SAFE_DOMAIN - TRIAL_DOMAINS))
         print(f"ROS_DOMAIN_ID was not set: this job's rig runs in domain {env['ROS_DOMAIN_ID']}",
               flush=True)
     return int(env["ROS_DOMAIN_ID"])
+
+
+def trial_domain(own: int, k: int) -> int:
+    """The domain of a job's ``k``-th trial graph (k = 0, 1, ...): the ids after the job's own,
+    ``own + 1 + k``, wrapped past :data:`MAX_SAFE_DOMAIN` to 1 (a job set to domain 100 put its
+    graphs at 101..109, whose ports meet the ephemeral range); never ``own`` for k < 100."""
+    if not 0 <= k < MAX_SAFE_DOMAIN - 1:
+        raise ValueError(f"trial graph index {k} out of 0..{MAX_SAFE_DOMAIN - 2}")
+    return (own + k) % MAX_SAFE_DOMAIN + 1
 
 
 def record(rig: str, out: Path, *, episodes: int, seed: int, pacing: str, duration_s: float | None,
