@@ -16,6 +16,16 @@ if ! command -v "$python_bin" >/dev/null; then
   echo "setup.sh: need python3 (3.10+) on PATH, or PYTHON=/path/to/python" >&2
   exit 1
 fi
+if ! "$python_bin" -c 'import sys; sys.exit(sys.version_info < (3, 10))'; then
+  echo "setup.sh: $python_bin is Python $("$python_bin" -c 'import platform; print(platform.python_version())');" \
+       "lfd_nodes needs 3.10 or newer (PYTHON=/path/to/python3.x scripts/setup.sh)" >&2
+  exit 1
+fi
+if [[ ! -x "$venv/bin/python" ]] && ! "$python_bin" -c 'import venv, ensurepip' 2>/dev/null; then
+  echo "setup.sh: $python_bin cannot make a virtual environment (no venv/ensurepip module);" \
+       "on Debian/Ubuntu: sudo apt install python3-venv" >&2
+  exit 1
+fi
 echo "setup.sh: creating $venv (first run takes about a minute)" >&2
 [[ -x "$venv/bin/python" ]] || "$python_bin" -m venv "$venv"
 "$venv/bin/python" -m pip install --quiet --upgrade pip >/dev/null 2>&1 || true
