@@ -1,6 +1,9 @@
 """Schema texts, offered_qos_profiles YAML and the lfd_demo metadata record."""
 
 import json
+import re
+import subprocess
+from pathlib import Path
 
 import pytest
 from mcap_ros2._dynamic import generate_dynamic
@@ -117,7 +120,9 @@ def test_demo_metadata_refuses_newer_version_and_bad_values():
 
 def test_git_sha_and_config_hash(tmp_path):
     assert git_sha(tmp_path) == "unknown"
-    sha = git_sha()
-    assert sha == "unknown" or len(sha.split("+")[0]) == 40
+    # the suite runs in a git checkout (README): HEAD itself, not "unknown"
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True, text=True,
+                          check=True).stdout.strip()
+    assert re.fullmatch(r"[0-9a-f]{40}(\+dirty)?", git_sha()) and git_sha().split("+")[0] == head
     assert config_hash({"b": 1, "a": [1, 2]}) == config_hash({"a": [1, 2], "b": 1})
     assert config_hash({"a": 1}) != config_hash({"a": 2})

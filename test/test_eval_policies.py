@@ -152,7 +152,9 @@ def test_paired_comparison_counts_a_failure_as_the_cap_and_refuses_other_starts(
     c = paired_comparison(ref, slow, cap_s=20.0)
     assert (c["n"], c["slower"], c["faster"], c["ties"]) == (4, 3, 0, 1)
     assert c["median_ratio"] == pytest.approx(np.median([1.5, 1.5, 5.0, 1.0]))
-    assert 0 < c["wilcoxon_p"] <= 1
+    # the pairs as the function must form them, a failure counting as the 20 s cap
+    from scipy.stats import wilcoxon
+    assert c["wilcoxon_p"] == pytest.approx(wilcoxon([3.0, 4.5, 20.0, 20.0], [2.0, 3.0, 4.0, 20.0]).pvalue, rel=1e-2)
     same = paired_comparison(ref, ref, cap_s=20.0)
     assert same["slower"] == same["faster"] == 0 and same["wilcoxon_p"] is None
     with pytest.raises(ValueError, match="same starts and seeds"):

@@ -120,7 +120,9 @@ def test_huge_length_fields_are_refused_with_bounded_memory(tmp_path):
             path.write_bytes(bytes(data))
             with pytest.raises(BagError):
                 _read_everything(path)
-                open_bag(path)
+            with pytest.raises(BagError):      # the strict reader too (it never ran: dead code after the raise)
+                for _ in open_bag(path).messages():
+                    pass
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()

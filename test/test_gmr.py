@@ -64,7 +64,7 @@ def test_mixture_matches_hand_computation_with_scipy():
 
 
 def test_matches_gmr_package_predict():
-    gmr_pkg = pytest.importorskip("gmr")
+    import gmr as gmr_pkg   # pinned in requirements-test.txt: a missing one fails, never skips
     rng = np.random.default_rng(2)
     means, covars, weights = _random_mixture(rng, 5, 9)
     in_idx, out_idx = np.arange(3), np.arange(3, 9)
@@ -209,13 +209,15 @@ def test_floor_transitions_rows_stochastic():
     f = floor_transitions(a, 0.01)
     np.testing.assert_allclose(f.sum(axis=1), 1.0)
     assert f.min() > 0.0
+    # by hand: row 0 floored to [1, .01, .01] / 1.02, row 1 to [.5, .5, .01] / 1.01
+    np.testing.assert_allclose(f[0], np.array([1.0, 0.01, 0.01]) / 1.02)
+    np.testing.assert_allclose(f[1], np.array([0.5, 0.5, 0.01]) / 1.01)
 
 
 def test_gmra_on_fitted_hmm_resolves_perceptual_alias():
     """With A1's GaussianHMM: the same input calls for two different outputs in
     two phases; GMRa's forward variable tells them apart where GMR averages."""
-    hmm_mod = pytest.importorskip("lfd_nodes.learning.hmm")
-    gmm_mod = pytest.importorskip("lfd_nodes.learning.gmm")
+    from lfd_nodes.learning import gmm as gmm_mod, hmm as hmm_mod
     rng = np.random.default_rng(8)
     # Input goes 0 -> 1 -> 0 (the alias: x = 0 twice), output 1, 0, -1.
     seg = 40

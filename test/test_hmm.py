@@ -49,7 +49,7 @@ def test_loglik_matches_brute_force_sum_over_paths():
 
 @pytest.mark.parametrize("chunk", [1, 2, 3, 7, None, 10_000])
 def test_matches_hmmlearn_for_every_block_length(chunk):
-    hl = pytest.importorskip("hmmlearn.hmm")
+    import hmmlearn.hmm as hl   # pinned in requirements-test.txt: a missing one fails, never skips
     model = _model(k=3, d=2, seed=0)
     lengths = np.array([100, 1, 50, 151])
     X = _sample(model, lengths, seed=10)

@@ -7,6 +7,25 @@ import pytest
 from lfd_nodes.jobs.parallel import run_processes
 
 
+def _gone(pid: int, timeout_s: float) -> bool:
+    """True once ``pid`` no longer runs (gone, or a zombie its new parent has not reaped yet),
+    polled until ``timeout_s``."""
+    import time
+
+    end = time.monotonic() + timeout_s
+    while True:
+        try:
+            os.kill(pid, 0)
+            with open(f"/proc/{pid}/stat") as f:
+                if f.read().rsplit(")", 1)[1].split()[0] == "Z":
+                    return True
+        except (ProcessLookupError, FileNotFoundError):
+            return True
+        if time.monotonic() > end:
+            return False
+        time.sleep(0.05)
+
+
 def test_runs_every_job_and_reports_codes_and_last_lines(tmp_path):
     jobs = [(f"j{i}", [sys.executable, "-c", f"print('first'); print('last {i}'); raise SystemExit({i})"],
              dict(os.environ), tmp_path / f"j{i}.log") for i in range(3)]
@@ -61,9 +80,7 @@ except KeyboardInterrupt:
         parent.send_signal(getattr(signal, sig))
         out, _ = parent.communicate(timeout=30)
         assert parent.returncode == 130, out
-        time.sleep(0.2)
-        with pytest.raises(ProcessLookupError):
-            os.kill(child, 0)
+        assert _gone(child, timeout_s=10.0), f"trial graph process {child} outlived the job"
     finally:
         if parent.poll() is None:
             parent.kill()

@@ -128,7 +128,7 @@ def test_saved_model_loads_with_scaling_and_provenance(phases, tmp_path):
     assert [b["sha256"] for b in prov["bags"]] == [hashlib.sha256(b.read_bytes()).hexdigest() for b in bags]
     assert prov["config"]["seed"] == 3 and prov["config"]["n_states_range"] == [3, 5]
     assert prov["config_hash"] == config_hash(prov["config"])
-    assert re.fullmatch(r"[0-9a-f]{40}(\+dirty)?|unknown", prov["git_sha"])
+    assert re.fullmatch(r"[0-9a-f]{40}(\+dirty)?", prov["git_sha"])      # a git checkout: never "unknown"
     assert report["model_sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
 
 

@@ -30,8 +30,10 @@ def test_one_field_is_ordinary_least_squares_and_multi_output():
     Y = X @ np.array([[1.0, -2.0, 0.5], [3.0, 0.0, 1.0]]) + np.array([0.1, 0.2, 0.3])
     model = LocallyWeightedRegression(n_receptive_fields=1, bandwidth=1e3, ridge=0.0).fit(X, Y)
     np.testing.assert_allclose(model.predict(X), Y, atol=1e-6)
-    # Far from every field it still returns the nearest local model, not NaN.
-    assert np.all(np.isfinite(model.predict(np.full((1, 2), 1e4))))
+    # Far from every field it still returns the nearest local model (here the one affine fit), not NaN.
+    far = np.full((1, 2), 1e4)
+    np.testing.assert_allclose(model.predict(far), far @ np.array([[1.0, -2.0, 0.5], [3.0, 0.0, 1.0]])
+                               + np.array([0.1, 0.2, 0.3]), rtol=1e-6)
 
 
 def test_averages_aliased_targets():

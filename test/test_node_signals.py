@@ -53,8 +53,10 @@ def test_signal_at_random_startup_moments_gives_a_clean_exit(tmp_path, sig):
         log_path = tmp_path / f"haptic_{i}.log"
         with open(log_path, "wb") as log:
             p = _start(domain, log)
-            time.sleep(delay)
-            rc = _stop_and_check(p, sig, log_path)
+            try:
+                time.sleep(delay)      # the moment of the signal under test, not a synchronisation
+            finally:
+                rc = _stop_and_check(p, sig, log_path)
         codes.append((round(delay, 2), rc))
         text = log_path.read_text(errors="replace")
         assert rc in ACCEPTED, f"{sig.name} after {delay:.2f} s: exit {rc}; log:\n{text[-3000:]}"

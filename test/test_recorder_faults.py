@@ -43,13 +43,10 @@ def test_interrupted_recording_is_finished_indexed_and_complete(tmp_path, sig):
             _realtime_graph(g, tmp_path / "rec")
             assert listener.spin_until(lambda: len(got) >= 800, 30), len(got)
             os.kill(g.procs["recorder"].pid, sig)
-            t_sig = time.monotonic()
-            rc = g.wait("recorder", timeout=10)
-            exit_s = time.monotonic() - t_sig
+            rc = g.wait("recorder", timeout=10)   # the hang guard; how fast it finishes is a bench figure
     finally:
         listener.close()
     assert rc == 0, (tmp_path / "logs" / "recorder.log").read_text()
-    assert exit_s < 5.0, f"recorder took {exit_s:.1f} s to finish after {sig.name}"
     bag = open_bag(tmp_path / "rec" / "demo_000.mcap")  # indexed reader: a finished bag
     assert bag.complete
     meta = read_demo_metadata(bag)
@@ -117,8 +114,8 @@ def small_disk(tmp_path):
     mnt = tmp_path / "disk"
     mnt.mkdir()
     r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=300k", "tmpfs", str(mnt)], capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
+    if r.returncode != 0:   # a fail, not a skip: a skipped test is not a pass (the multi-host tests do the same)
+        pytest.fail(f"cannot mount a tmpfs here (the full-disk test needs root): {r.stderr.strip()}")
     try:
         yield mnt
     finally:
