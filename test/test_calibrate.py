@@ -87,6 +87,15 @@ def test_calibration_file_problems_are_named(tmp_path):
     path.write_text(json.dumps(d))
     with pytest.raises(CalibrationError, match="field 'mass' = 'abc' is not a number"):
         Calibration.load(path)
+    for bad in (np.diag([1.0, 0.1, 0.1]), np.diag([0.1, 0.1, -0.01])):   # triangle inequality; negative
+        d = json.loads(good.to_json())
+        d["inertia"] = bad.tolist()
+        path.write_text(json.dumps(d))
+        with pytest.raises(CalibrationError, match="is not a rigid body's"):
+            Calibration.load(path)
+    d["inertia"] = np.zeros((3, 3)).tolist()                              # none: accepted, as documented
+    path.write_text(json.dumps(d))
+    assert not Calibration.load(path).tool.inertia.any()
 
 
 def test_ft_filter_node_without_a_calibration_says_so_in_one_line(tmp_path):

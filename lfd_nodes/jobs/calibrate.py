@@ -58,7 +58,7 @@ from pathlib import Path
 import numpy as np
 from scipy import signal
 
-from lfd_nodes.signal.compensation import (ToolParameters, identify_inertia, identify_tool,
+from lfd_nodes.signal.compensation import (ToolParameters, identify_inertia, identify_tool, physical_inertia,
                                            static_condition_number, tool_wrench)
 from lfd_nodes.signal.ft_filter_core import Calibration
 from lfd_nodes.sim import kinematics_for, make_rig
@@ -240,11 +240,6 @@ def _dynamic_segment(rig, kinematics, seg: DynamicSegment, fs: float):
     return rs, to_s(twist[:, 3:]), to_s(accel[:, 3:]), to_s(accel[:, :3]), ws
 
 
-def _physical(inertia: np.ndarray) -> bool:
-    eig = np.linalg.eigvalsh(inertia)
-    return bool(eig.min() > 0 and 2 * eig.max() <= eig.sum() * (1 + 1e-6))
-
-
 def calibrate(rig_name: str, *, unit_seed: int = 0, seed: int = 0, rig_params=None,
               poses=None, dynamic: DynamicSegment | None = DYNAMIC_SEGMENT,
               timing: Timing | None = None, rig=None) -> CalibrationResult:
@@ -295,7 +290,7 @@ def calibrate(rig_name: str, *, unit_seed: int = 0, seed: int = 0, rig_params=No
             est = identify_inertia(tool, bias, r_d, w_d, al_d, a_d, wr_d)
         except ValueError:
             est = None
-        if est is not None and _physical(est.inertia):
+        if est is not None and physical_inertia(est.inertia):
             inertia, source = est.inertia, "identified"
     tool = ToolParameters(mass=tool.mass, com=tool.com, inertia=inertia)
     info = {

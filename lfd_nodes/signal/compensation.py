@@ -100,6 +100,13 @@ class ToolParameters:
                                [i_o[0, 0], i_o[1, 1], i_o[2, 2], i_o[0, 1], i_o[0, 2], i_o[1, 2]]])
 
 
+def physical_inertia(inertia) -> bool:
+    """Whether a (3, 3) inertia about the centre of mass is one a rigid body can have: positive
+    definite, and its principal moments obey the triangle inequality (``2 max <= sum``)."""
+    eig = np.linalg.eigvalsh(np.asarray(inertia, dtype=float))
+    return bool(eig.min() > 0 and 2 * eig.max() <= eig.sum() * (1 + 1e-6))
+
+
 def _skew(v) -> np.ndarray:
     """(..., 3) -> (..., 3, 3) with ``_skew(a) @ b == a x b``."""
     v = np.asarray(v, dtype=float)

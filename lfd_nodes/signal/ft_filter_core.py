@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lfd_nodes.signal.compensation import ForceCompensator, ToolParameters, tool_wrench
+from lfd_nodes.signal.compensation import ForceCompensator, ToolParameters, physical_inertia, tool_wrench
 from lfd_nodes.signal.filters import design_default, design_thesis_cls
 
 CALIBRATION_VERSION = 1
@@ -97,6 +97,13 @@ class Calibration:
             tool = ToolParameters(mass=mass, com=com, inertia=inertia)
         except ValueError as e:
             raise CalibrationError(f"{path}: {e}") from None
+        if tool.inertia.any() and not physical_inertia(tool.inertia):
+            # the calibration job writes the identified inertia only when it is physical (else the
+            # nominal one): this one was edited or corrupted, and would compensate the wrong dynamics
+            raise CalibrationError(
+                f"{path}: inertia {tool.inertia.tolist()} is not a rigid body's (principal moments "
+                f"{np.round(np.linalg.eigvalsh(tool.inertia), 8).tolist()} kg m^2: each must be > 0 and "
+                "none above the sum of the other two); all zeros means no inertial compensation")
         if bias.shape != (6,) or not np.all(np.isfinite(bias)):
             raise CalibrationError(f"{path}: bias must be 6 finite numbers, got {d['bias']!r}")
         file_rig = str(d.get("rig", ""))
