@@ -11,6 +11,8 @@ import sys
 
 import pytest
 
+from lfd_nodes.signal.ft_filter_core import CALIBRATION_DIR_ENV
+
 
 #: The domain the suite was started in (usually unset): what every test's teardown puts back,
 #: also after a module fixture that set one for its recording.
@@ -27,3 +29,41 @@ def _one_ros_domain_per_test():
     rclpy = sys.modules.get("rclpy")
     if rclpy is not None and rclpy.ok():
         rclpy.try_shutdown()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _suite_calibrations(tmp_path_factory):
+    """The tool calibrations the suite's graphs use live in a folder of the suite's own
+    (``LFD_CALIBRATION_DIR``, inherited by every node a test starts): a test never reads a
+    checkout's data/calibration (a stale or hand-edited file there passed on one machine and not
+    on another) nor writes one into it."""
+    saved = os.environ.get(CALIBRATION_DIR_ENV)
+    os.environ[CALIBRATION_DIR_ENV] = str(tmp_path_factory.mktemp("calibration"))
+    yield
+    if saved is None:
+        os.environ.pop(CALIBRATION_DIR_ENV, None)
+    else:
+        os.environ[CALIBRATION_DIR_ENV] = saved
+
+
+def _calibration(rig):
+    from lfd_nodes.jobs.ball_in_box import ensure_calibration
+
+    return ensure_calibration(rig)
+
+
+# Each rig's calibration made once, in a fixture's setup (20-30 s each in a fresh folder), so that
+# no test's own run time includes it; a graph test asks for the rigs it runs.
+@pytest.fixture(scope="session")
+def ball_in_box_calibration():
+    return _calibration("ball_in_box")
+
+
+@pytest.fixture(scope="session")
+def pouring_calibration():
+    return _calibration("pouring")
+
+
+@pytest.fixture(scope="session")
+def table_assembly_calibration():
+    return _calibration("table_assembly")

@@ -50,7 +50,8 @@ def _topic(bag, suffix):
 
 
 @pytest.mark.parametrize("rig", ["ball_in_box", "table_assembly"])
-def test_an_episode_does_not_depend_on_the_episodes_before_it(tmp_path, rig):
+def test_an_episode_does_not_depend_on_the_episodes_before_it(tmp_path, rig, ball_in_box_calibration,
+                                                            table_assembly_calibration):
     _record(rig, tmp_path / "run", IC[rig], 0)
     _record(rig, tmp_path / "alone", IC[rig][1:], 1)
     a, b = open_bag(tmp_path / "run" / "demo_001.mcap"), open_bag(tmp_path / "alone" / "demo_001.mcap")
@@ -75,7 +76,7 @@ def test_an_episode_does_not_depend_on_the_episodes_before_it(tmp_path, rig):
             f"{stream} differs from the episode alone"
 
 
-def test_a_trial_does_not_depend_on_the_trials_before_it(tmp_path):
+def test_a_trial_does_not_depend_on_the_trials_before_it(tmp_path, table_assembly_calibration):
     """The same, for a reproduction trial: the impedance controller with a model that uses the
     leg's mocap frame (30 Hz). Until session 18 the mocap publisher was made at the first frame,
     so in a run's first trial the controller got that frame a few ticks late (the trial alone

@@ -8,7 +8,7 @@ from lfd_nodes.eval.trials import method_statistics, run_trials, trial_outcome
 from test_gmra_policy import save_example
 
 
-def test_two_trials_of_a_learned_model_in_one_graph(tmp_path):
+def test_two_trials_of_a_learned_model_in_one_graph(tmp_path, ball_in_box_calibration):
     os.environ["ROS_DOMAIN_ID"] = str(fresh_domain_id())
     model = save_example(tmp_path / "model.npz")
     out = tmp_path / "trials"

@@ -24,7 +24,7 @@ def _counts(path):
     return bag, {t.lstrip("/"): info.count for t, info in bag.topics.items()}
 
 
-def test_demonstration_through_the_graph(tmp_path):
+def test_demonstration_through_the_graph(tmp_path, table_assembly_calibration):
     os.environ["ROS_DOMAIN_ID"] = str(fresh_domain_id())
     from lfd_nodes.jobs.record import record
     from lfd_nodes.jobs.table_assembly import _wait_topics, ensure_calibration
@@ -54,7 +54,7 @@ def test_demonstration_through_the_graph(tmp_path):
     assert meta.get("deterministic", False)
 
 
-def test_reproduction_with_the_impedance_controller(tmp_path):
+def test_reproduction_with_the_impedance_controller(tmp_path, table_assembly_calibration):
     os.environ["ROS_DOMAIN_ID"] = str(fresh_domain_id())
     import sys
 

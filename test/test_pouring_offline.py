@@ -38,10 +38,8 @@ class Scripted:
 
 
 @pytest.fixture(scope="module")
-def calibration():
-    from lfd_nodes.jobs.ball_in_box import ensure_calibration
-
-    return ensure_calibration("pouring")
+def calibration(pouring_calibration):
+    return pouring_calibration
 
 
 def test_a_policy_that_never_moves_pours_nothing(calibration):

@@ -35,7 +35,7 @@ def creeping_model(path):
     return save_model(path, m, header_extra=header)
 
 
-def test_one_position_controlled_trial_tilts_the_bottle_after_the_hold(tmp_path):
+def test_one_position_controlled_trial_tilts_the_bottle_after_the_hold(tmp_path, pouring_calibration):
     os.environ["ROS_DOMAIN_ID"] = str(fresh_domain_id())
     model = creeping_model(tmp_path / "hmm.npz")
     out = tmp_path / "trials"

@@ -54,7 +54,9 @@ def dataset_plan(demos_per_position: int = 4):
 
 
 def ensure_calibration(rig: str = "ball_in_box") -> Path:
-    path = ROOT / "data" / "calibration" / f"{rig}.json"
+    from lfd_nodes.signal.ft_filter_core import calibration_path
+
+    path = calibration_path(rig)
     if not path.exists():
         from lfd_nodes.jobs import calibrate
 

@@ -326,8 +326,8 @@ def report(result: CalibrationResult) -> str:
 
 
 def default_output(rig_name: str) -> Path:
-    from lfd_nodes.launch import ROOT
-    return ROOT / "data" / "calibration" / f"{rig_name}.json"
+    from lfd_nodes.signal.ft_filter_core import calibration_path
+    return calibration_path(rig_name)
 
 
 def main(argv=None) -> int:

@@ -34,9 +34,9 @@ from lfd_nodes.sim import kinematics_for
 
 
 def default_calibration_path(rig: str) -> str:
-    from lfd_nodes.launch import ROOT
+    from lfd_nodes.signal.ft_filter_core import calibration_path
 
-    return str(ROOT / "data" / "calibration" / f"{rig}.json")
+    return str(calibration_path(rig))
 
 
 class FTFilterNode(Node):

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,6 +39,19 @@ def _bounded(values: list, limit: float) -> bool:
     """Every value finite and within ``±limit`` (on Python floats: cheaper than a numpy reduction
     over six values, on the 1 kHz path; NaN fails ``abs(v) <= limit`` too)."""
     return all(abs(v) <= limit for v in values)
+
+
+#: Where a rig's calibration lives unless a path is given: ``$LFD_CALIBRATION_DIR/<rig>.json``
+#: when that variable is set (the test suite points it at a folder of its own, so a checkout's
+#: files are never read or written by a test), else ``data/calibration/<rig>.json`` in the checkout.
+CALIBRATION_DIR_ENV = "LFD_CALIBRATION_DIR"
+
+
+def calibration_path(rig: str) -> Path:
+    """The default calibration file of ``rig`` (see :data:`CALIBRATION_DIR_ENV`)."""
+    folder = os.environ.get(CALIBRATION_DIR_ENV)
+    root = Path(folder) if folder else Path(__file__).resolve().parents[2] / "data" / "calibration"
+    return root / f"{rig}.json"
 
 
 class InputRejected(ValueError):
