@@ -267,7 +267,7 @@ def run_evaluation(dataset, results, *, parallel=2, command="", progress=print) 
                 continue
             argv = [sys.executable, "-m", "lfd_nodes.jobs.evaluate_pouring", "--trials", "--model",
                     str(models_dir / f"{m}.npz"), "--out", str(out), "--plan", str(pp)]
-            # one graph at a time: every graph in the job's own domain (base + i could be another user's)
+            # one graph at a time: every graph in the job's own domain (the next ids could be another user's)
             env = dict(os.environ, ROS_DOMAIN_ID=str(own if parallel == 1 else trial_domain(own, 2 * b + m_i)))
             jobs.append((name, argv, env, results / f"trials_{name}.log"))
     t1 = time.monotonic()
