@@ -749,7 +749,9 @@ def main(argv=None) -> int:
             print(f"evaluate_pouring --report-only: {e}", file=sys.stderr)
             return 1
         return 0
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 epilog="--report-only [--results DIR]: no dataset and no trials; report.md made "
+                                        "again from DIR/summary.json (and its models and trial bags)")
     ap.add_argument("dataset", type=Path)
     ap.add_argument("--results", type=Path, default=Path("results/pouring"))
     ap.add_argument("--parallel", type=int, default=2)
