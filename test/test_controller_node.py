@@ -39,10 +39,12 @@ class ControllerIO:
         self.pub_clock = self.node.create_publisher(Clock, "/clock", qos.CLOCK)
         self.pub_wrench = self.node.create_publisher(WrenchStamped, input_topic, qos.STREAM)
         self.pub_episode = self.node.create_publisher(String, "episode", qos.EVENTS)
+        self.pub_joints = self.node.create_publisher(JointState, "joint_states", qos.STREAM)  # gmra_position
         self.commands = []
         self.loop.subscribe(JointState, "robot/joint_command", qos.STREAM, self.commands.append)
         self._clock = Clock()
         self._wrench = WrenchStamped()
+        self._joints = JointState()
 
     def spin_until(self, predicate, timeout_s=20.0, what="condition"):
         deadline = time.monotonic() + timeout_s
@@ -57,10 +59,11 @@ class ControllerIO:
         while time.monotonic() < end:
             self.loop.spin_once(0.01)
 
-    def wait_matched(self, graph):
+    def wait_matched(self, graph, joint_states=False):
         def matched():
             graph.check_running()
-            return (self.pub_wrench.get_subscription_count() >= 1
+            return ((not joint_states or self.pub_joints.get_subscription_count() >= 1)
+                    and self.pub_wrench.get_subscription_count() >= 1
                     and self.pub_clock.get_subscription_count() >= 1
                     and self.pub_episode.get_subscription_count() >= 1
                     and self.node.count_publishers("/robot/joint_command") >= 1)
@@ -78,12 +81,21 @@ class ControllerIO:
         f.x, f.y, f.z, t.x, t.y, t.z = (float(v) for v in w)
         self.pub_wrench.publish(m)
 
+    def joints(self, stamp_ns, position, names=ARM_JOINTS):
+        m = self._joints
+        ns_to_stamp(stamp_ns, m.header.stamp)
+        m.name = list(names)
+        m.position = [float(v) for v in position]
+        m.velocity = m.effort = [0.0] * len(m.name)
+        self.pub_joints.publish(m)
+
     def tick(self, stamp_ns, w, frame="ft_sensor_base_aligned"):
         self.clock(stamp_ns)
         self.wrench(stamp_ns, w, frame)
 
-    def episode_start(self, index, stamp_ns):
-        self.pub_episode.publish(String(data=EpisodeNotice(event="start", index=index, stamp_ns=stamp_ns).to_json()))
+    def episode_start(self, index, stamp_ns, seed=0):
+        notice = EpisodeNotice(event="start", index=index, stamp_ns=stamp_ns, seed=seed)
+        self.pub_episode.publish(String(data=notice.to_json()))
         assert self.pub_episode.wait_for_all_acked(Duration(seconds=5.0))
 
     def by_stamp(self):
@@ -293,3 +305,90 @@ def test_closed_loop_with_the_arm_moves_as_the_model_says(tmp_path):
     assert commanded > 0.05, commanded
     assert abs(turned - commanded) < 0.03 * commanded + 2e-4, (turned, commanded)
     assert np.all(np.abs(q[k_end, 1:] - q[0, 1:]) < 2e-3)
+
+
+def _position_model(tmp_path):
+    """The smallest q(t+1) model: a 2-state HMM driving joint_6 at 100 Hz (period 10 ticks),
+    no start hold (test_next_position_pouring's)."""
+    from lfd_nodes.learning.model_io import save_model
+    from test_next_position_pouring import _header, hmm
+
+    return save_model(tmp_path / "position_hmm.npz", hmm(), header_extra=_header(theta=False))
+
+
+def _config(mode, model="", **kw):
+    from lfd_nodes.nodes.controller import ControllerConfig
+
+    return ControllerConfig(model=str(model), mode=mode, watchdog_s=WATCHDOG_S, velocity_limits=tuple(LIMITS),
+                            control_rate_hz=kw.pop("control_rate_hz", 1000.0),
+                            input_frame="ft_sensor_base_aligned", min_transition=1e-4, use_sim_time=True, **kw)
+
+
+def _feed(io, ticks, send, batch=25):
+    """``send(k)`` for each tick k, waiting every ``batch`` ticks for the answers so far
+    (flow control: stay within the stream depth)."""
+    base = len(io.commands)
+    for k in range(ticks):
+        send(k)
+        if k % batch == batch - 1 or k == ticks - 1:
+            io.spin_until(lambda: len(io.commands) >= base + k + 1, what=f"answers to {k + 1} ticks")
+
+
+UPPER_1 = 2.7925268   # joint_1's upper limit (ArmKinematics().joint_limits)
+
+
+@pytest.mark.parametrize("fault", ["nan_position", "missing_joint", "beyond_limit"])
+def test_gmra_position_refuses_unusable_joint_states_with_a_hold_answer(world, tmp_path, fault):
+    """Mode gmra_position: a joint_states with a NaN position, without joint_3, or with a joint
+    more than 0.1 rad beyond its limit gets position NaN / velocity 0 for its tick and a log line
+    naming the reason; the ticks around it are answered with the policy's targets, and a joint
+    within the 0.1 rad margin is accepted."""
+    from lfd_nodes.nodes.controller import make_policy
+
+    io, graph = world
+    model = _position_model(tmp_path)
+    _start_controller(graph, model, mode="gmra_position")
+    io.wait_matched(graph, joint_states=True)
+    n, bad_at, margin_at = 40, 25, 32
+    stamps, w = example_wrenches(n)
+    stamps = [int(s) for s in stamps]
+    rng = np.random.default_rng(5)
+    q = np.array([0.1, 0.7, 1.7, 0.0, -0.8, 0.5]) + rng.normal(scale=0.05, size=(n, 6))
+    q[margin_at, 0] = UPPER_1 + 0.05
+    names = [list(ARM_JOINTS)] * n
+    if fault == "nan_position":
+        q[bad_at, 2] = np.nan
+        reason = "non-finite joint positions ["
+    elif fault == "missing_joint":
+        names[bad_at] = [j for j in ARM_JOINTS if j != "joint_3"]
+        reason = f"joint_states lacks some of {list(ARM_JOINTS)}: names {names[bad_at]}"
+    else:
+        q[bad_at, 0] = UPPER_1 + 0.15
+        reason = f"joint_states joint_1 = {UPPER_1 + 0.15:.6g} rad is outside its limits [-2.793, 2.793]"
+    policy = make_policy(_config("gmra_position", model))
+    nan6, zero6 = [np.nan] * 6, [0.0] * 6
+    expected = []                                     # (position, velocity) per tick
+    for k in range(n):
+        target = None if k == bad_at else policy.update(stamps[k], w[k], q[k])
+        expected.append((nan6, zero6) if target is None else (target, nan6))
+    assert np.all(np.isfinite(expected[bad_at - 1][0])) and np.all(np.isfinite(expected[bad_at + 1][0])), \
+        "the neighbours of the bad tick have targets: the hold answer there is the refusal's"
+
+    def send(k):
+        io.clock(stamps[k])
+        io.wrench(stamps[k], w[k])
+        io.joints(stamps[k], [v for j, v in zip(ARM_JOINTS, q[k]) if j in names[k]], names[k])
+
+    _feed(io, n, send)
+    got = [stamp_to_ns(c.header.stamp) for c in io.commands]
+    assert got == stamps, "one command per tick, the refused one included"
+    np.testing.assert_array_equal(np.array([c.position for c in io.commands]),
+                                  np.array([p for p, _ in expected]))
+    np.testing.assert_array_equal(np.array([c.velocity for c in io.commands]),
+                                  np.array([v for _, v in expected]))
+    bad = io.commands[bad_at]
+    assert np.all(np.isnan(bad.position)) and list(bad.velocity) == zero6
+    assert np.all(np.isfinite(io.commands[margin_at].position)), "within the margin: answered normally"
+    _wait_for_log(io, tmp_path, f"rejected ft_sensor/compensated sample stamped {stamps[bad_at]} ns: {reason}")
+    assert "commanding zero velocity for its tick (1 rejected so far)" in _log(tmp_path)
+    graph.check_running()
