@@ -326,7 +326,8 @@ def _config(mode, model="", **kw):
 
 def _feed(io, ticks, send, batch=25):
     """``send(k)`` for each tick k, waiting every ``batch`` ticks for the answers so far
-    (flow control: stay within the stream depth)."""
+    (flow control: stay within the stream depth). The node may take a batch's clock before
+    its inputs: ``batch`` ticks must stay within the watchdog's timeout."""
     base = len(io.commands)
     for k in range(ticks):
         send(k)
@@ -391,4 +392,71 @@ def test_gmra_position_refuses_unusable_joint_states_with_a_hold_answer(world, t
     assert np.all(np.isfinite(io.commands[margin_at].position)), "within the margin: answered normally"
     _wait_for_log(io, tmp_path, f"rejected ft_sensor/compensated sample stamped {stamps[bad_at]} ns: {reason}")
     assert "commanding zero velocity for its tick (1 rejected so far)" in _log(tmp_path)
+    graph.check_running()
+
+
+def test_random_mode_reseeds_from_each_episode_notice(world, tmp_path):
+    """Mode random: each episode notice reseeds the strategy with the notice's seed (not the
+    node's seed parameter), so two episodes with one seed give the same commands for the
+    same inputs, and another seed other commands."""
+    from lfd_nodes.control.random_policy import RandomStrategy
+
+    io, graph = world
+    _start_controller(graph, "", mode="random", seed=3)
+    io.wait_matched(graph)
+    n = 150
+    _, w = example_wrenches(n)
+    streams = []
+    for index, seed in enumerate((7, 7, 8)):
+        start = T0_EPISODES + index * n * DT      # contiguous: no clock jump for the watchdog
+        io.episode_start(index, start, seed=seed)
+        first = len(io.commands)
+        _feed(io, n, lambda k: io.tick(start + k * DT, w[k]))
+        cmds = io.commands[first:]
+        assert [stamp_to_ns(c.header.stamp) for c in cmds] == [start + k * DT for k in range(n)]
+        streams.append(np.array([c.velocity for c in cmds]))
+    reference = RandomStrategy(7, control_rate_hz=1000.0, velocity_limits=LIMITS)
+    np.testing.assert_array_equal(streams[0], [reference.update(0, wk) for wk in w])
+    assert np.any(streams[0] != 0)
+    np.testing.assert_array_equal(streams[1], streams[0])
+    assert not np.array_equal(streams[2], streams[0]), "another seed, another trial"
+    graph.check_running()
+
+
+T0_EPISODES = 2_000_000_000
+
+
+def test_rules_mode_answers_as_the_rules_run_in_process(world, tmp_path):
+    """Mode rules: the node's commands equal IfThenRules run here on the same inputs, through
+    all four phases and an episode reset. The inputs close a toy loop on the in-process rules'
+    own commanded tilts (Tx, Ty follow roll and pitch), so the rules leave 'roll'; 50 Hz
+    control (the rules' decision rate) keeps it to a few hundred ticks."""
+    from lfd_nodes.control.rules import IfThenRules
+
+    io, graph = world
+    # watchdog_s: a batch of 25 ticks is 0.5 s of sim time (the node may take its clock first)
+    _start_controller(graph, "", mode="rules", control_rate_hz=50.0, watchdog_s=2.0)
+    io.wait_matched(graph)
+    n, dt = 220, 20_000_000
+    rules = IfThenRules(control_rate_hz=50.0, velocity_limits=LIMITS)
+    rng = np.random.default_rng(4)
+    for index in range(2):
+        start = T0_EPISODES + index * n * dt      # contiguous: no clock jump for the watchdog
+        rules.reset()
+        io.episode_start(index, start)
+        first = len(io.commands)
+        expected, phases = [], set()
+
+        def send(k):
+            wk = np.r_[rng.normal(scale=0.05, size=3), 0.3 * rules.roll, 0.5 * rules.pitch, 0.0]
+            expected.append(rules.update(start + k * dt, wk))
+            phases.add(rules.phase)
+            io.tick(start + k * dt, wk)
+
+        _feed(io, n, send)
+        cmds = io.commands[first:]
+        assert [stamp_to_ns(c.header.stamp) for c in cmds] == [start + k * dt for k in range(n)]
+        assert phases == {"roll", "ease", "sweep", "centre"}
+        np.testing.assert_array_equal(np.array([c.velocity for c in cmds]), np.array(expected))
+        assert all(np.all(np.isnan(c.position)) for c in cmds)
     graph.check_running()
