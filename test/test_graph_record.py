@@ -68,13 +68,42 @@ def test_bags_open_in_rosbags_and_mcap_ros2(tmp_path):
 
 def test_graph_stops_every_process(tmp_path):
     import os
-    os.environ["ROS_DOMAIN_ID"] = str(fresh_domain_id())
+    import time
+
+    import rclpy
+    from rclpy.node import Node
+
     from lfd_nodes.launch import NodeSpec
-    with Graph("arm", log_dir=tmp_path / "logs") as g:
-        g.start(NodeSpec("recorder", params={"output_dir": str(tmp_path / "rec")}))
-        g.start(NodeSpec("sim", params={"pacing": "realtime", "episodes": 0}))
-        pids = [p.pid for p in g.procs.values()]
-        assert all(g.alive(n) for n in g.procs)
+    from lfd_nodes.nodes.runtime import use_lfd_fastdds_profile
+
+    domain = fresh_domain_id()
+    use_lfd_fastdds_profile()
+    ctx = rclpy.Context()
+    rclpy.init(args=[], context=ctx, domain_id=domain)
+    watcher = Node("stop_test_watcher", context=ctx)
+    try:
+        with Graph("arm", domain_id=domain, log_dir=tmp_path / "logs") as g:
+            g.start(NodeSpec("recorder", params={"output_dir": str(tmp_path / "rec")}))
+            g.start(NodeSpec("sim", params={"pacing": "realtime", "episodes": 0}))
+            pids = [p.pid for p in g.procs.values()]
+            # both nodes are up (a SIGINT during the interpreter's start would kill them, -2)
+            deadline = time.monotonic() + 30
+            while not {"sim", "recorder"} <= set(watcher.get_node_names()):
+                g.check_running()
+                assert time.monotonic() < deadline, watcher.get_node_names()
+                time.sleep(0.05)   # polling the graph cache, which DDS threads fill
+            assert all(g.alive(n) for n in g.procs)
+            t0 = time.monotonic()
+            codes = g.stop()
+            took = time.monotonic() - t0
+    finally:
+        watcher.destroy_node()
+        ctx.try_shutdown()
+    # SIGINT alone stops both cleanly (exit 0); an escalation to SIGTERM or SIGKILL
+    # would give a negative code and take the 10 s SIGINT timeout first
+    assert codes == {"sim": 0, "recorder": 0}, codes
+    assert took < 10.0, took
+    assert g.procs == {}
     for pid in pids:
         with pytest.raises(ProcessLookupError):
             os.kill(pid, 0)
