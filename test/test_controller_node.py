@@ -324,15 +324,18 @@ def _config(mode, model="", **kw):
                             input_frame="ft_sensor_base_aligned", min_transition=1e-4, use_sim_time=True, **kw)
 
 
-def _feed(io, ticks, send, batch=25):
+def _feed(io, ticks, send, batch=25, answered=None):
     """``send(k)`` for each tick k, waiting every ``batch`` ticks for the answers so far
     (flow control: stay within the stream depth). The node may take a batch's clock before
-    its inputs: ``batch`` ticks must stay within the watchdog's timeout."""
+    its inputs: ``batch`` ticks must stay within the watchdog's timeout. ``answered()``
+    counts the answers (default: the commands since the call)."""
     base = len(io.commands)
+    if answered is None:
+        answered = lambda: len(io.commands) - base  # noqa: E731
     for k in range(ticks):
         send(k)
         if k % batch == batch - 1 or k == ticks - 1:
-            io.spin_until(lambda: len(io.commands) >= base + k + 1, what=f"answers to {k + 1} ticks")
+            io.spin_until(lambda: answered() >= k + 1, what=f"answers to {k + 1} ticks")
 
 
 UPPER_1 = 2.7925268   # joint_1's upper limit (ArmKinematics().joint_limits)
