@@ -18,7 +18,7 @@ from lfd_nodes.episode import EpisodeNotice
 from lfd_nodes.launch import Graph, NodeSpec
 from lfd_nodes.nodes import qos
 from lfd_nodes.nodes.runtime import NodeLoop, ns_to_stamp, stamp_to_ns, use_lfd_fastdds_profile
-from lfd_nodes.sim.kinematics import ARM_JOINTS
+from lfd_nodes.sim.kinematics import ARM_JOINTS, ArmKinematics
 from test_gmra_policy import example_wrenches, save_example
 
 LIMITS = [2.0, 2.0, 2.0, 2.0, 0.8, 0.6]  # rad/s; low enough that some outputs are clipped
@@ -338,7 +338,8 @@ def _feed(io, ticks, send, batch=25, answered=None):
             io.spin_until(lambda: answered() >= k + 1, what=f"answers to {k + 1} ticks")
 
 
-UPPER_1 = 2.7925268   # joint_1's upper limit (ArmKinematics().joint_limits)
+LOWER_1, UPPER_1 = (float(v) for v in ArmKinematics().joint_limits[0])   # joint_1's limits, rad
+T0_EPISODES = 2_000_000_000
 
 
 @pytest.mark.parametrize("fault", ["nan_position", "missing_joint", "beyond_limit"])
@@ -368,7 +369,8 @@ def test_gmra_position_refuses_unusable_joint_states_with_a_hold_answer(world, t
         reason = f"joint_states lacks some of {list(ARM_JOINTS)}: names {names[bad_at]}"
     else:
         q[bad_at, 0] = UPPER_1 + 0.15
-        reason = f"joint_states joint_1 = {UPPER_1 + 0.15:.6g} rad is outside its limits [-2.793, 2.793]"
+        reason = (f"joint_states joint_1 = {UPPER_1 + 0.15:.6g} rad is outside its limits "
+                  f"[{LOWER_1:.3f}, {UPPER_1:.3f}]")
     policy = make_policy(_config("gmra_position", model))
     nan6, zero6 = [np.nan] * 6, [0.0] * 6
     expected = []                                     # (position, velocity) per tick
@@ -425,8 +427,6 @@ def test_random_mode_reseeds_from_each_episode_notice(world, tmp_path):
     assert not np.array_equal(streams[2], streams[0]), "another seed, another trial"
     graph.check_running()
 
-
-T0_EPISODES = 2_000_000_000
 
 
 def test_rules_mode_answers_as_the_rules_run_in_process(world, tmp_path):
