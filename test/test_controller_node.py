@@ -463,3 +463,36 @@ def test_rules_mode_answers_as_the_rules_run_in_process(world, tmp_path):
         np.testing.assert_array_equal(np.array([c.velocity for c in cmds]), np.array(expected))
         assert all(np.all(np.isnan(c.position)) for c in cmds)
     graph.check_running()
+
+
+def test_gmra_position_watchdog_holds_the_arm_once_its_input_pairs_stop(world, tmp_path):
+    """Mode gmra_position: when the wrench/joint-state pairs stop, the controller commands the
+    hold (position NaN, velocity 0) from one control cycle after watchdog_s, stamped with the sim
+    time, once per cycle, and logs the stall once."""
+    io, graph = world
+    _start_controller(graph, _position_model(tmp_path), mode="gmra_position")
+    io.wait_matched(graph, joint_states=True)
+    n = 20
+    stamps, w = example_wrenches(n)
+    stamps = [int(s) for s in stamps]
+    q = np.array([0.1, 0.7, 1.7, 0.0, -0.8, 0.5])
+
+    def send(k):
+        io.clock(stamps[k])
+        io.wrench(stamps[k], w[k])
+        io.joints(stamps[k], list(q), list(ARM_JOINTS))
+
+    _feed(io, n, send)
+    assert np.all(np.isfinite(io.commands[-1].position)), "targets before the stall"
+    io.clock(stamps[-1] + int(WATCHDOG_S * 1e9))          # exactly watchdog_s old: not stale yet
+    io.spin_for(0.3)
+    assert len(io.commands) == n, "no watchdog command before the timeout"
+    first_stale = stamps[-1] + int(WATCHDOG_S * 1e9) + DT
+    for k in range(5):
+        io.clock(first_stale + k * DT)
+        io.spin_until(lambda: len(io.commands) > n + k, what=f"watchdog command {k + 1}")
+    held = io.commands[n:]
+    assert [stamp_to_ns(c.header.stamp) for c in held] == [first_stale + k * DT for k in range(5)]
+    assert all(np.all(np.isnan(c.position)) and list(c.velocity) == [0.0] * 6 for c in held)
+    _wait_for_log(io, tmp_path, "watchdog: no usable")
+    assert _log(tmp_path).count("watchdog: no usable") == 1, "one log line per stall"
