@@ -306,11 +306,13 @@ def test_running_ft_filter_rejects_nan_and_wrong_frame_and_stays_finite(tmp_path
                 w = WrenchStamped()
                 w.header.stamp.sec, w.header.stamp.nanosec = divmod(t, 10**9)
                 w.header.frame_id = "tool" if k == 100 else "ft_sensor"
-                w.wrench.force.z = float("nan") if k == 80 else -6.4
+                # a varying load, so that only a held output repeats the tick before
+                w.wrench.force.z = float("nan") if k == 80 else -6.4 + 0.01 * k
                 js = JointState()
                 js.header.stamp = w.header.stamp
-                js.name = [f"joint_{i}" for i in range(1, 7)]
-                js.position, js.velocity, js.effort = [0.3] * 6, [0.0] * 6, [0.0] * 6
+                js.name = [f"joint_{i}" for i in range(1, 7) if not (k == 120 and i == 3)]
+                js.position, js.velocity, js.effort = ([0.3] * len(js.name), [0.0] * len(js.name),
+                                                       [0.0] * len(js.name))
                 pub_w.publish(w)
                 pub_j.publish(js)
                 listener.loop.spin_once(0.002)
@@ -323,4 +325,7 @@ def test_running_ft_filter_rejects_nan_and_wrong_frame_and_stays_finite(tmp_path
     values = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z] for m in out])
     assert np.all(np.isfinite(values))
     assert np.array_equal(values[80], values[79]) and np.array_equal(values[100], values[99])
+    assert np.array_equal(values[120], values[119]), "a joint_states without joint_3: held"
+    assert not np.any(np.all(values[1:] == values[:-1], axis=1)[np.r_[1:79, 81:99, 101:119, 121:n - 1]]), \
+        "every other tick moves with the load"
     assert "rejected sample stamped 1080000000 ns" in log and "not 6 finite numbers" in log, log
