@@ -232,3 +232,29 @@ def test_report_only_names_what_it_needs(tmp_path, capsys):
         err = capsys.readouterr().err
         assert "summary.json cannot be read" in err and "move it away" in err, err
         assert (tmp_path / "summary.json").read_text() == bad
+
+
+def test_rig_sh_gives_a_table_graph_the_jobs_lockstep_inputs_and_start_waits():
+    # scripts/rig.sh table_assembly: the sim waits for what the started nodes write and for every
+    # reader of what it publishes (with `auto` a controller still loading its model was ignored)
+    import json
+
+    from lfd_nodes.jobs.rig import DEFAULT_NODES, lockstep_inputs
+    from lfd_nodes.jobs.table_assembly import _wait_topics
+
+    live = lockstep_inputs("table_assembly", ["sim", "ft_filter", "partner", "controller"],
+                           {"partner": {"role": "reproduction"}})
+    assert json.loads(live.pop("lockstep_inputs")) == ["wrench_command", "partner_wrench"]
+    assert json.loads(live.pop("wait_for_topics")) == {"task/leg": 1, "task/assembly": 1, "ft_sensor/raw": 1,
+                                                       "ft_sensor/compensated": 1, "mocap/leg": 1}
+    assert live == {"wait_for_commands": True, "wait_for_subscribers": 3, "wait_for_episode_subscribers": 3}
+    demo = lockstep_inputs("table_assembly", DEFAULT_NODES["table_assembly"], {})   # with the recorder
+    assert json.loads(demo["lockstep_inputs"]) == ["partner_wrench", "teacher_wrench"]
+    assert demo["wait_for_topics"] == _wait_topics(controller=False)
+    # the jobs' own waits, as they were written out before start_waits derived them
+    assert json.loads(_wait_topics(controller=False)) == {"task/leg": 2, "task/assembly": 2, "ft_sensor/raw": 2,
+                                                          "ft_sensor/compensated": 1, "mocap/leg": 1}
+    assert json.loads(_wait_topics(controller=True)) == {"task/leg": 2, "task/assembly": 2, "ft_sensor/raw": 1,
+                                                         "ft_sensor/compensated": 2, "mocap/leg": 2}
+    assert lockstep_inputs("ball_in_box", ["sim", "ft_filter", "haptic"], {}) == {}
+    assert lockstep_inputs("table_assembly", ["sim", "controller"], {"sim": {"lockstep_inputs": "auto"}}) == {}

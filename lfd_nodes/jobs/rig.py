@@ -13,6 +13,7 @@ each other; docs/multihost.md).
 from __future__ import annotations
 
 import argparse
+import json
 import signal
 import sys
 import time
@@ -36,6 +37,36 @@ def parse_sets(items):
     return out
 
 
+def lockstep_inputs(rig: str, nodes, sets: dict) -> dict:
+    """The sim parameters that make a lockstep table-assembly sim wait for the inputs this graph's
+    nodes write (``robot/wrench_command`` from a controller; ``partner/wrench``, and in the
+    demonstration role ``teacher/wrench``, from the partner) and, before its first tick, for
+    every reader of what it publishes (:func:`lfd_nodes.jobs.table_assembly.start_waits`), as
+    the jobs do; ``{}`` on the other rigs, without a sim, or when ``--set sim.lockstep_inputs``
+    is given. With the config's ``auto`` the sim took the inputs that had a publisher when it
+    started, and a controller still loading its model then was ignored for the whole run (the
+    arm stayed in gravity compensation); without the waits its first ticks could go out before
+    the controller had matched them, and each then waited out ``lockstep_timeout_s``."""
+    from lfd_nodes.jobs.table_assembly import start_waits
+    from lfd_nodes.launch import load_config
+
+    sim = sets.get("sim", {})
+    if rig != "table_assembly" or "sim" not in nodes or "lockstep_inputs" in sim:
+        return {}
+    recorded = sets.get("recorder", {}).get("topics", load_config(rig)["recorder"]["topics"]) \
+        if "recorder" in nodes else ()
+    waits = {k: v for k, v in start_waits(nodes, recorded).items() if k not in sim}
+    names = []
+    if "controller" in nodes:
+        names.append("wrench_command")
+    if "partner" in nodes:
+        role = sets.get("partner", {}).get("role", "demonstration")
+        names += ["partner_wrench"] + (["teacher_wrench"] if role == "demonstration" else [])
+    if not names:
+        return {}
+    return {"lockstep_inputs": json.dumps(names), "wait_for_commands": sim.get("wait_for_commands", True), **waits}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("rig")
@@ -57,6 +88,8 @@ def main(argv=None) -> int:
         sets = parse_sets(a.set)
         if a.pacing:
             sets.setdefault("sim", {})["pacing"] = a.pacing
+        if extra := lockstep_inputs(a.rig, nodes, sets):
+            sets.setdefault("sim", {}).update(extra)
         graph = Graph(a.rig, domain_id=a.domain, log_dir=a.log_dir, discovery_range=a.discovery,
                       static_peers=a.peers, transports=a.transport)
     except LaunchError as e:

@@ -84,15 +84,34 @@ def _extra(scenario, leg, profile):
             "task_parameter": {"scenario": scenario, "leg": leg}}
 
 
+#: What each node of this rig reads before its first answer, for the sim's start waits: the
+#: partner watches task/...; ft_filter takes the raw wrench; the controller the compensated one
+#: and mocap/leg (its publisher exists before the run, Rig.extras); every one joint_states and
+#: the episode notices. A recorder reads what it records.
+READS = {"ft_filter": ("joint_states", "episode", "ft_sensor/raw"),
+         "partner": ("joint_states", "episode", "task/leg", "task/assembly"),
+         "controller": ("joint_states", "episode", "ft_sensor/compensated", "mocap/leg")}
+WAITED_TOPICS = ("task/leg", "task/assembly", "ft_sensor/raw", "ft_sensor/compensated", "mocap/leg")
+
+
+def start_waits(nodes, recorded=()) -> dict:
+    """The sim's start waits for a graph of ``nodes`` (and a recorder of ``recorded`` topics, if
+    any): ``wait_for_subscribers`` (joint_states), ``wait_for_episode_subscribers`` and
+    ``wait_for_topics`` (JSON), each the number of those nodes that read it (:data:`READS`), so
+    the first tick goes out only once every reader has matched it."""
+    reads = [t for n in nodes for t in READS.get(n, ())] + [t.lstrip("/") for t in recorded]
+    count = reads.count
+    return {"wait_for_subscribers": count("joint_states"), "wait_for_episode_subscribers": count("episode"),
+            "wait_for_topics": json.dumps({t: count(t) for t in WAITED_TOPICS if count(t)})}
+
+
 def _wait_topics(*, controller: bool) -> str:
-    """The sim's ``wait_for_topics``: subscribers each topic must have before the first tick.
-    Demonstrations: the partner and the recorder watch task/...; ft_filter and the recorder
-    take the raw wrench, the recorder the compensated one. Trials: the controller takes the
-    compensated wrench too, and the recorder does not record the raw one. mocap/leg: the
-    recorder, and in trials the controller (its publisher exists before the run, Rig.extras)."""
-    waits = {"task/leg": 2, "task/assembly": 2, "ft_sensor/raw": 1 if controller else 2,
-             "ft_sensor/compensated": 2 if controller else 1, "mocap/leg": 2 if controller else 1}
-    return json.dumps(waits)
+    """The sim's ``wait_for_topics`` in the job's graphs: demonstrations (ft_filter, the partner,
+    the recorder of the config's topics) and trials (the controller too, the recorder of
+    :data:`TRIAL_TOPICS`, which lacks the raw wrench)."""
+    if controller:
+        return start_waits(("ft_filter", "partner", "controller"), TRIAL_TOPICS)["wait_for_topics"]
+    return start_waits(("ft_filter", "partner"), load_config(RIG)["recorder"]["topics"])["wait_for_topics"]
 
 
 def ensure_calibration() -> Path:
