@@ -169,16 +169,15 @@ def test_episode_notice_round_trip_and_errors():
 
 
 def test_wait_for_matched_subscribers_blocks_until_matched_or_times_out():
+    # a real rclpy publisher in a domain of its own; two subscriptions appear from another thread
+    import threading
+
+    import rclpy
+    from rclpy.node import Node
+    from std_msgs.msg import String
+
+    from graph_util import fresh_domain_id
     from lfd_nodes.nodes.runtime import wait_for_matched_subscribers
-
-    class Pub:
-        topic_name = "/ft_sensor/compensated"
-
-        def __init__(self, counts):
-            self.counts = list(counts)
-
-        def get_subscription_count(self):
-            return self.counts.pop(0) if len(self.counts) > 1 else self.counts[0]
 
     class Log:
         def __init__(self):
@@ -187,13 +186,26 @@ def test_wait_for_matched_subscribers_blocks_until_matched_or_times_out():
         def warning(self, text):
             self.lines.append(text)
 
-    log = Log()
-    pub = Pub([0, 1, 1, 2])
-    assert wait_for_matched_subscribers(pub, 2, log, timeout_s=5.0)
-    assert pub.counts == [2] and not log.lines          # polled until the second match
-    assert wait_for_matched_subscribers(Pub([0]), 0, log, timeout_s=0.0)   # nothing wanted
-    assert not wait_for_matched_subscribers(Pub([1]), 2, log, timeout_s=0.02)
-    assert "1 matched subscriber(s)" in log.lines[-1] and "2 wanted" in log.lines[-1]
+    ctx = rclpy.Context()
+    rclpy.init(args=[], context=ctx, domain_id=fresh_domain_id())
+    node = Node("matched_wait_test", context=ctx)
+    try:
+        pub = node.create_publisher(String, "/ft_sensor/compensated", 10)
+        log = Log()
+        assert wait_for_matched_subscribers(pub, 0, log, timeout_s=0.0)      # nothing wanted
+        assert not wait_for_matched_subscribers(pub, 1, log, timeout_s=0.05)
+        assert "0 matched subscriber(s)" in log.lines[-1] and "1 wanted" in log.lines[-1]
+        subs = []
+        later = threading.Timer(0.3, lambda: subs.extend(
+            node.create_subscription(String, "/ft_sensor/compensated", lambda m: None, 10) for _ in range(2)))
+        later.start()
+        n_lines = len(log.lines)
+        assert wait_for_matched_subscribers(pub, 2, log, timeout_s=20.0)
+        assert pub.get_subscription_count() == 2 and len(log.lines) == n_lines   # waited, no warning
+        later.join()
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
 
 
 def test_matched_waits_parses_the_nodes_wait_for_topics_and_names_what_is_wrong():
