@@ -99,12 +99,13 @@ def test_a_joint_reading_beyond_its_limit_is_named():
 
 
 def test_non_finite_output_holds_instead_of_sending_nan():
+    # a real model and a wrench no state explains over the first learning period (its likelihood
+    # underflows, GMRa gives no output): no target for it, counted once; the next periods answer
     m = hmm()
     p = NextPositionPolicy(m, spec(), velocity_limits=np.full(6, 100.0))
-    p._gmra = type("Bad", (), {"step": lambda self, x: np.array([np.nan]), "h": np.ones(2) / 2,
-                               "reset": lambda self: None})()
-    out = feed(p, 10, lambda k: np.zeros(6), lambda k: np.full(6, 0.5))
-    assert out[-1] is None and p.n_nonfinite == 1
+    out = [p.update(T0 + k * DT, np.full(6, 1e160) if k < 10 else np.zeros(6), np.full(6, 0.5)) for k in range(40)]
+    assert out[9] is None and p.n_nonfinite == 1
+    assert out[-1] is not None and np.all(np.isfinite(out[-1]))
     with pytest.raises(ValueError, match="finite"):
         p.update(T0 + 20 * DT, [np.nan] * 6, np.zeros(6))
     with pytest.raises(ValueError, match="joint angles"):
