@@ -239,16 +239,16 @@ def test_rig_sh_gives_a_table_graph_the_jobs_lockstep_inputs_and_start_waits():
     # reader of what it publishes (with `auto` a controller still loading its model was ignored)
     import json
 
-    from lfd_nodes.jobs.rig import DEFAULT_NODES, lockstep_inputs
+    from lfd_nodes.jobs.rig import DEFAULT_NODES, lockstep_params
     from lfd_nodes.jobs.table_assembly import _wait_topics
 
-    live = lockstep_inputs("table_assembly", ["sim", "ft_filter", "partner", "controller"],
+    live = lockstep_params("table_assembly", ["sim", "ft_filter", "partner", "controller"],
                            {"partner": {"role": "reproduction"}})
     assert json.loads(live.pop("lockstep_inputs")) == ["wrench_command", "partner_wrench"]
     assert json.loads(live.pop("wait_for_topics")) == {"task/leg": 1, "task/assembly": 1, "ft_sensor/raw": 1,
                                                        "ft_sensor/compensated": 1, "mocap/leg": 1}
     assert live == {"wait_for_commands": True, "wait_for_subscribers": 3, "wait_for_episode_subscribers": 3}
-    demo = lockstep_inputs("table_assembly", DEFAULT_NODES["table_assembly"], {})   # with the recorder
+    demo = lockstep_params("table_assembly", DEFAULT_NODES["table_assembly"], {})   # with the recorder
     assert json.loads(demo["lockstep_inputs"]) == ["partner_wrench", "teacher_wrench"]
     assert demo["wait_for_topics"] == _wait_topics(controller=False)
     # the jobs' own waits, as they were written out before start_waits derived them
@@ -256,5 +256,5 @@ def test_rig_sh_gives_a_table_graph_the_jobs_lockstep_inputs_and_start_waits():
                                                           "ft_sensor/compensated": 1, "mocap/leg": 1}
     assert json.loads(_wait_topics(controller=True)) == {"task/leg": 2, "task/assembly": 2, "ft_sensor/raw": 1,
                                                          "ft_sensor/compensated": 2, "mocap/leg": 2}
-    assert lockstep_inputs("ball_in_box", ["sim", "ft_filter", "haptic"], {}) == {}
-    assert lockstep_inputs("table_assembly", ["sim", "controller"], {"sim": {"lockstep_inputs": "auto"}}) == {}
+    assert lockstep_params("ball_in_box", ["sim", "ft_filter", "haptic"], {}) == {}
+    assert lockstep_params("table_assembly", ["sim", "controller"], {"sim": {"lockstep_inputs": "auto"}}) == {}

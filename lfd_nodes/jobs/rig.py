@@ -37,7 +37,7 @@ def parse_sets(items):
     return out
 
 
-def lockstep_inputs(rig: str, nodes, sets: dict) -> dict:
+def lockstep_params(rig: str, nodes, sets: dict) -> dict:
     """The sim parameters that make a lockstep table-assembly sim wait for the inputs this graph's
     nodes write (``robot/wrench_command`` from a controller; ``partner/wrench``, and in the
     demonstration role ``teacher/wrench``, from the partner) and, before its first tick, for
@@ -88,7 +88,7 @@ def main(argv=None) -> int:
         sets = parse_sets(a.set)
         if a.pacing:
             sets.setdefault("sim", {})["pacing"] = a.pacing
-        if extra := lockstep_inputs(a.rig, nodes, sets):
+        if extra := lockstep_params(a.rig, nodes, sets):
             sets.setdefault("sim", {}).update(extra)
         graph = Graph(a.rig, domain_id=a.domain, log_dir=a.log_dir, discovery_range=a.discovery,
                       static_peers=a.peers, transports=a.transport)
