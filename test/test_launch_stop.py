@@ -16,15 +16,17 @@ from lfd_nodes.launch import Graph, NodeSpec
 # argv: role, then the names of the signals to ignore. The "node" starts a child in its own
 # process group (no new session); both note each signal they ignore on the log.
 STUBBORN = """\
-import signal, subprocess, sys, time
+import os, signal, subprocess, sys, time
 role, ignored = sys.argv[1], sys.argv[2:]
+def say(text):   # one write(2) per line: both processes share the log's file offset
+    os.write(1, (text + "\\n").encode())
 def note(sig, frame):
-    print(f"{role} got {signal.Signals(sig).name}", flush=True)
+    say(f"{role} got {signal.Signals(sig).name}")
 for name in ignored:
     signal.signal(getattr(signal, name), note)
 if role == "node":
     subprocess.Popen([sys.executable, __file__, "child", *ignored])
-print(f"{role} ready", flush=True)
+say(f"{role} ready")
 while True:
     time.sleep(1.0)
 """
