@@ -51,7 +51,7 @@ import numpy as np
 from lfd_nodes import topics as topic_names
 
 from .errors import BagError, BagTruncatedError
-from .metadata import read_demo_metadata
+from .metadata import read_demo_metadata, recovery_bytes_lost
 from .reader import JOINT_STATE_TYPE, WRENCH_TYPE, Bag, read_joint_states, read_wrench
 from lfd_nodes.signal.ft_filter_core import MAX_READING   # the filter's bound on a sample, for a demo's wrench too
 
@@ -148,11 +148,8 @@ def check_rig(path, meta, rig) -> None:
 def recovery_note(path, bag, meta) -> str | None:
     """A line about a bag that ``recover`` rewrote from a cut recording, or None: the bytes lost
     and, when the recording never wrote its outcome, that it may end before its task did."""
-    info = bag.metadata.get("lfd_recovery")
-    if not info:
-        return None
-    lost = info.get("bytes_lost", "?")
-    if str(lost) == "0":
+    lost = recovery_bytes_lost(bag.metadata)
+    if lost is None:
         return None
     unfinished = "; its outcome was never written, so it may end before its task did" \
         if meta.outcome in ("", "recording", None) else ""

@@ -166,6 +166,20 @@ class DemoMetadata:
         return dataclasses.replace(self, **changes)
 
 
+#: The metadata record ``recover`` writes into the bag it rebuilds (lfd_nodes.bag.tools.recover_bag).
+RECOVERY_RECORD = "lfd_recovery"
+
+
+def recovery_bytes_lost(metadata) -> str | None:
+    """The bytes of its source a bag written by ``recover`` lost (as recorded), or None when the
+    bag was not recovered or lost nothing: what both ``bag info`` and the dataset loader say."""
+    info = metadata.get(RECOVERY_RECORD)
+    if not info:
+        return None
+    lost = info.get("bytes_lost", "?")
+    return None if str(lost) == "0" else lost
+
+
 def read_demo_metadata(bag):
     """The :class:`DemoMetadata` of an opened bag (the last ``lfd_demo`` record).
 

@@ -27,7 +27,7 @@ from typing import NamedTuple
 from . import records as rec
 from .cdr import validate_cdr
 from .errors import BagCorruptError, BagError, BagReadError, BagTruncatedError, BagUsageError, CdrDecodeError
-from .metadata import RECORD_NAME
+from .metadata import RECORD_NAME, RECOVERY_RECORD, recovery_bytes_lost
 from .reader import Bag, open_bag
 from .writer import BagWriter
 
@@ -98,9 +98,9 @@ def _completeness(info) -> str:
         where = (f"stopped at byte {info['truncated_at']}" if info["truncated_at"] is not None
                  else "every record is whole but the summary is missing")
         return f"NO — {where}; run `python -m lfd_nodes.bag recover`"
-    recovered = info["metadata"].get("lfd_recovery")
-    if recovered and str(recovered.get("bytes_lost", "0")) != "0":
-        return f"yes (written by recover: {recovered['bytes_lost']} bytes of its source lost)"
+    lost = recovery_bytes_lost(info["metadata"])
+    if lost is not None:
+        return f"yes (written by recover: {lost} bytes of its source lost)"
     return "yes"
 
 
@@ -509,7 +509,7 @@ def _rewrite(bag, dst, channel_map, src, buf, lost, input_complete, reason):
             out.write(channel_map[channel_id], log_time, bytes(data[start:bag._end[i]]), publish_time, sequence)
         for name, values in bag.metadata_records:
             out.write_metadata(name, values)
-        out.write_metadata("lfd_recovery", {
+        out.write_metadata(RECOVERY_RECORD, {
             "source": src, "source_bytes": str(len(buf)), "bytes_lost": str(lost),
             "messages": str(len(bag._channel)), "input_complete": json.dumps(input_complete), "reason": reason,
         })
