@@ -2,6 +2,7 @@
 
 Everything that is about what the people do to a scene runs them on the real MuJoCo rig, in one
 process, as the partner node would (:func:`run_on_the_rig`)."""
+import dataclasses
 import types
 
 import numpy as np
@@ -94,11 +95,27 @@ def test_a_demonstration_positions_the_table_and_screws_the_leg():
 
 
 def test_teacher_stiffness_per_phase_from_config():
-    draw = PersonDraw.draw(PROFILES["steady"], np.random.default_rng(0))
+    # a person whose arm is 0.8 of the nominal one, without motor noise
+    draw = dataclasses.replace(PersonDraw.draw(PROFILES["steady"], np.random.default_rng(0)),
+                               stiffness_factor=0.8, noise=0.0)
     t = ArmTeacher(draw, np.random.default_rng(1))
-    for phase in ("follow", "hold"):
-        assert np.allclose(np.diag(t.true_stiffness[phase]),
-                           np.asarray(TEACHER_STIFFNESS[phase]) * draw.stiffness_factor)
+    # 0.8 x diag(150, 300, 300) relaxed and 0.8 x diag(700, 900, 1200) co-contracted (module notes)
+    assert np.allclose(t.true_stiffness["follow"], np.diag([120.0, 240.0, 240.0]))
+    assert np.allclose(t.true_stiffness["hold"], np.diag([560.0, 720.0, 960.0]))
+    # and that is the spring the teacher's hand is: hold on a leg in its thread at x0, then
+    # displace the still flange by dx; the force is -K dx
+    x0, dx = np.array([0.5, 0.0, 0.45]), np.array([0.01, -0.02, 0.005])
+
+    def scene(x):
+        return Scene(t=0.0, flange=x, flange_vel=np.zeros(3), table=np.r_[x, 0, 0, 0, 1.0],
+                     table_vel=np.zeros(3), leg=np.r_[x, 0, 0, 0, 1.0], leg_vel=np.zeros(3),
+                     threads=THREADS_TABLE, leg_index=0, in_thread=True, progress=0.0)
+
+    for _ in range(int(round(draw.delay_teacher / 0.001)) + 2):
+        t.step(scene(x0))
+    assert t.phase == "hold"
+    f = t.step(scene(x0 + dx))
+    assert np.allclose(f, -np.array([560.0, 720.0, 960.0]) * dx), f
     assert TEACHER_STIFFNESS["hold"][2] / TEACHER_STIFFNESS["follow"][2] >= 3
 
 
