@@ -70,9 +70,18 @@ def test_threshold_algorithm_stops_per_phi():
     last = res.steps[-1]
     assert last.chosen is None and last.ratio < 0.4
     assert all(s.ratio >= 0.4 for s in res.steps[1:-1])
-    # ratio definition of Eq. (3.7): candidate's mean CMI over accumulated CMI
-    acc = res.steps[0].mean_mi.max() + sum(s.mean_mi.max() for s in res.steps[1:-1])
-    assert last.ratio == pytest.approx(last.mean_mi.max() / acc)
+    # ratio of Eq. (3.7), recomputed from mutual_information and conditional_mi (not from the
+    # steps' own tables): the best candidate's mean CMI given the selected inputs over the sum of
+    # the mean (conditional) MI each selected input had when it was chosen
+    def mean_cmi(i, selected):
+        if not selected:
+            return np.mean([mutual_information(X[:, i], Y[:, j]) for j in range(Y.shape[1])])
+        return np.mean([conditional_mi(X[:, i], Y[:, j], X[:, list(selected)]) for j in range(Y.shape[1])])
+
+    sel = res.selected
+    acc = sum(mean_cmi(s, sel[:t]) for t, s in enumerate(sel))
+    best = max(mean_cmi(i, sel) for i in range(X.shape[1]) if i not in sel)
+    assert len(sel) == 2 and last.ratio == pytest.approx(best / acc, rel=1e-9)
     strict = mifs_threshold(X, Y, phi=1.0)
     assert len(strict.selected) <= len(res.selected)
 
