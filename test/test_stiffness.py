@@ -84,8 +84,12 @@ def test_inverse_covariance_baseline():
     cov = np.stack([np.stack([np.eye(3) * s ** 2 * rng.uniform(0.9, 1.1) for s in sig])
                     for _ in range(30)])                              # (N, K, 3, 3)
     k_inv = inverse_covariance_stiffness(cov, gain=2.0)
-    expected = 2.0 * np.mean(np.linalg.inv(cov), axis=0)
-    np.testing.assert_allclose(k_inv, expected, rtol=1e-10)
+    # by hand, one component seen at two datapoints: the inverses diag(100, 25, 4) and
+    # diag(25, 100, 4) 1/m^2 average to diag(62.5, 62.5, 4); gain 2 -> diag(125, 125, 8) N/m
+    # (the inverse of the mean covariance would give diag(80, 80, 8))
+    two = np.array([[np.diag([0.01, 0.04, 0.25])], [np.diag([0.04, 0.01, 0.25])]])   # (2, 1, 3, 3)
+    np.testing.assert_allclose(inverse_covariance_stiffness(two, gain=2.0),
+                               [np.diag([125.0, 125.0, 8.0])], rtol=1e-12)
     assert trace_ratio(k_inv[0], k_inv[1]) == pytest.approx(25.0, rel=0.05)
     np.testing.assert_allclose(inverse_covariance_stiffness(cov[0]), np.linalg.inv(cov[0]),
                                rtol=1e-10)
