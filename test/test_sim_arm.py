@@ -284,10 +284,16 @@ def test_damped_pinv():
     rng = np.random.default_rng(1)
     J = rng.normal(size=(6, 6))
     assert damped_pinv(J, 0.0) == pytest.approx(np.linalg.pinv(J), abs=1e-8)
-    Jd = damped_pinv(J, 0.1)
-    assert Jd == pytest.approx(J.T @ np.linalg.inv(J @ J.T + 0.01 * np.eye(6)))
+    # x = Jd y minimises |J x - y|^2 + lam^2 |x|^2: the gradient vanishes, (J'J + lam^2 I) x = J'y
+    # (the objective is strictly convex for lam > 0), for square, wide, tall and singular J
     singular = np.diag([1.0, 1.0, 1.0, 1.0, 1.0, 0.0])
-    assert np.all(np.isfinite(damped_pinv(singular, 0.05)))
+    for A, lam in ((J, 0.1), (rng.normal(size=(6, 7)), 0.3), (rng.normal(size=(7, 4)), 0.05),
+                   (singular, 0.05)):
+        Jd = damped_pinv(A, lam)
+        assert Jd.shape == A.T.shape
+        for y in rng.normal(size=(5, A.shape[0])):
+            x = Jd @ y
+            assert (A.T @ A + lam ** 2 * np.eye(A.shape[1])) @ x == pytest.approx(A.T @ y, abs=1e-9)
     with pytest.raises(ValueError, match="damping"):
         damped_pinv(J, -1.0)
 
