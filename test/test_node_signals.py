@@ -4,8 +4,13 @@ A suite run once saw the ``haptic`` node answer neither SIGINT nor SIGTERM at
 stop (killed, empty log). These tests send the signal at seeded random
 moments of start-up (imports, ``rclpy.init``, node construction, the first
 waits) and while it runs, and require an exit within a bound with a code a
-launch accepts (0, or -2: SIGINT before rclpy's handlers exist), never a
-hang."""
+launch accepts, never a hang: 0, or death by the signal itself (-2 or -15) when it
+came before the node's own handling existed. SIGINT: -2 only in the interpreter's
+first moments, before ``lfd_nodes.nodes`` is imported (from then on a SIGINT while
+importing exits 0); SIGTERM: -15 until ``rclpy.init`` installs rclpy's handler, on
+purpose (``lfd_nodes.nodes``, ``run_node``: a start-up stuck in C must stay
+killable). A SIGINT never ends it by SIGTERM's default action, nor a SIGTERM by
+SIGINT's."""
 import os
 import random
 import signal
@@ -18,7 +23,6 @@ from graph_util import fresh_domain_id
 from lfd_nodes.launch import NodeSpec
 
 EXIT_BOUND_S = 15.0   # generous: the machine is shared and loaded
-ACCEPTED = (0, -signal.SIGINT, -signal.SIGTERM)
 
 
 def _start(domain: int, log):
@@ -46,8 +50,10 @@ def test_signal_at_random_startup_moments_gives_a_clean_exit(tmp_path, sig):
     rng = random.Random(1234 + int(sig))
     domain = fresh_domain_id()
     # A start-up takes ~1-3 s here (imports, DDS participant, node); spread the
-    # signals over it and a little after.
-    delays = sorted(rng.uniform(0.0, 3.5) for _ in range(6))
+    # signals over it and a little after. The imports take only the first ~0.5 s
+    # (quiet machine), which the seeded SIGINT draws (all >= 1.6 s) missed: two
+    # fixed moments in them.
+    delays = sorted([0.05, 0.3] + [rng.uniform(0.0, 3.5) for _ in range(6)])
     codes = []
     for i, delay in enumerate(delays):
         log_path = tmp_path / f"haptic_{i}.log"
@@ -59,7 +65,7 @@ def test_signal_at_random_startup_moments_gives_a_clean_exit(tmp_path, sig):
                 rc = _stop_and_check(p, sig, log_path)
         codes.append((round(delay, 2), rc))
         text = log_path.read_text(errors="replace")
-        assert rc in ACCEPTED, f"{sig.name} after {delay:.2f} s: exit {rc}; log:\n{text[-3000:]}"
+        assert rc in (0, -sig), f"{sig.name} after {delay:.2f} s: exit {rc}; log:\n{text[-3000:]}"
         if rc == 0:
             assert "Traceback" not in text, f"{sig.name} after {delay:.2f} s: exit 0 with a traceback:\n{text}"
     # And once the node is surely running (its publisher is in the graph): exit 0.
