@@ -67,3 +67,19 @@ def pouring_calibration():
 @pytest.fixture(scope="session")
 def table_assembly_calibration():
     return _calibration("table_assembly")
+
+
+@pytest.fixture(scope="session")
+def arm_closed_loop_gmm_line(tmp_path_factory):
+    """The arm's live closed loop with the one-Gaussian model (``arm_closed_loop``), recorded once
+    for ``test_controller_node`` and ``test_replay_controller``: a namespace of ``model`` (path),
+    ``folder`` (of the bags), ``bags`` and ``sim_log``. The tests only read it."""
+    import types
+
+    import arm_closed_loop as loop
+    from test_gmra_policy import save_example
+
+    folder = tmp_path_factory.mktemp("arm_closed_loop")
+    model = save_example(folder / "gmm_line.npz", model=loop.gmm_line(), spec=loop.SPEC)
+    out, bags, sim_log = loop.record_live(folder, model)
+    return types.SimpleNamespace(model=model, folder=out, bags=bags, sim_log=sim_log)

@@ -242,69 +242,41 @@ def test_parameters_are_validated_by_name(change, message):
         validate_config(ControllerConfig(**{**good, **change}))
 
 
-def test_closed_loop_with_the_arm_moves_as_the_model_says(tmp_path):
+def test_closed_loop_with_the_arm_moves_as_the_model_says(arm_closed_loop_gmm_line):
     """sim (arm, lockstep) + controller (input remapped to ft_sensor/raw) +
-    recorder: every tick answered, commands equal the policy run offline on
-    the recorded wrenches, and joint_1 turns by the integral of its commands."""
+    recorder, two episodes (``arm_closed_loop``, recorded once for the suite): every tick
+    answered, commands equal the policy run offline on the recorded wrenches (reset at each
+    episode), and joint_1 turns by the integral of its commands."""
+    import arm_closed_loop as loop
     from lfd_nodes.bag.reader import open_bag, read_joint_states, read_wrench
-    from lfd_nodes.control.gmra_policy import PolicySpec
-    from lfd_nodes.learning.gmm import GaussianMixture
 
-    # joint_1 velocity = 0.4 + 0.2 (Fz - 6.8 N) rad/s: one Gaussian, so GMR is this line
-    # (Fz is the tool's weight plus a seeded bias, 6-7.5 N).
-    gmm = GaussianMixture(n_components=1)
-    gmm.weights_, gmm.means_ = np.ones(1), np.array([[0.0, 0.4]])
-    gmm.covars_ = np.array([[[1.0, 0.2], [0.2, 1.0]]])
-    gmm.log_likelihood_history_ = np.zeros(1)
-    gmm.converged_, gmm.n_iter_, gmm.lower_bound_ = True, 1, 0.0
-    spec = PolicySpec(learning_rate_hz=100.0, selected_inputs=("Fz",), outputs=("joint_1",),
-                      scale_mean=[6.8, 0.0], scale_std=[1.0, 1.0])
-    model = save_example(tmp_path / "gmm.npz", model=gmm, spec=spec)
-    out = tmp_path / "bags"
-    d = 2
-    with Graph("arm", domain_id=fresh_domain_id(), log_dir=tmp_path / "logs") as graph:
-        graph.start(NodeSpec("recorder", params={
-            "output_dir": str(out),
-            "topics": ["joint_states", "ft_sensor/raw", "robot/joint_command", "episode"]}))
-        # wait_for_subscribers 2: its commands reach the sim AND the recorder (under load the
-        # recorder once matched the controller late and the bag had no robot/joint_command)
-        graph.start(NodeSpec("controller", params={"model": str(model), "input_frame": "ft_sensor",
-                                                   "wait_for_subscribers": 2},
-                             remaps={"ft_sensor/compensated": "ft_sensor/raw"}))
-        graph.start(NodeSpec("sim", params={
-            "pacing": "lockstep", "command_delay_ticks": d, "episodes": 1, "episode_duration_s": 0.5,
-            "seed": 3, "wait_for_subscribers": 1, "wait_for_episode_subscribers": 2,
-            "wait_for_commands": True, "on_finish": "exit"}))
-        deadline = time.monotonic() + 45
-        while graph.alive("sim"):
-            graph.check_running()
-            assert time.monotonic() < deadline, "the closed loop did not finish"
-            time.sleep(0.1)
-        assert graph.wait("sim") == 0, graph._tail("sim")
-        assert "NON-DETERMINISTIC" not in (tmp_path / "logs" / "sim.log").read_text()
-        graph.stop()
-    bag = out / "demo_000.mcap"
-    assert open_bag(bag).metadata["lfd_demo"]["outcome"] == "timeout"  # ran its full 0.5 s
-    w_t, wrench, frames = read_wrench(bag, "/ft_sensor/raw")
-    c_t, names, _, c_vel, _ = read_joint_states(bag, "/robot/joint_command")
-    j_t, _, q, _, _ = read_joint_states(bag, "/joint_states")
-    assert len(w_t) == 500 and set(frames) == {"ft_sensor"}
-    np.testing.assert_array_equal(c_t[:len(w_t) - d], w_t[:len(w_t) - d])
-    assert names == list(ARM_JOINTS)
-    policy = GMRaPolicy(gmm, spec, velocity_limits=np.full(6, 10.0))
-    expected = np.array([policy.update(int(s), wk) for s, wk in zip(w_t, wrench)])
-    n = len(c_t)
-    np.testing.assert_allclose(c_vel, expected[:n], rtol=1e-12, atol=0)
-    line = 0.4 + 0.2 * (wrench[:, 2].reshape(-1, 10).mean(axis=1) - 6.8)
-    np.testing.assert_allclose(c_vel[9::10, 0], line[: len(c_vel[9::10])], rtol=1e-9)
-    assert np.all(c_vel[:, 1:] == 0) and 0.1 < c_vel[10:, 0].mean() < 0.7
-    # The sim applies at tick k the command stamped k - d and integrates it for one tick.
-    k_end = len(j_t) - 1
-    turned = q[k_end, 0] - q[0, 0]
-    commanded = 1e-3 * c_vel[: k_end - d, 0].sum()
-    assert commanded > 0.05, commanded
-    assert abs(turned - commanded) < 0.03 * commanded + 2e-4, (turned, commanded)
-    assert np.all(np.abs(q[k_end, 1:] - q[0, 1:]) < 2e-3)
+    run, d = arm_closed_loop_gmm_line, loop.DELAY_TICKS
+    assert "NON-DETERMINISTIC" not in run.sim_log
+    assert len(run.bags) == loop.EPISODES == 2
+    for bag in run.bags:
+        assert open_bag(bag).metadata["lfd_demo"]["outcome"] == "timeout"  # ran its full episode
+        w_t, wrench, frames = read_wrench(bag, "/ft_sensor/raw")
+        c_t, names, _, c_vel, _ = read_joint_states(bag, "/robot/joint_command")
+        j_t, _, q, _, _ = read_joint_states(bag, "/joint_states")
+        assert len(w_t) == loop.TICKS and set(frames) == {"ft_sensor"}
+        np.testing.assert_array_equal(c_t[:len(w_t) - d], w_t[:len(w_t) - d])
+        assert names == list(ARM_JOINTS)
+        # joint_1 velocity = 0.4 + 0.2 (Fz - 6.8 N) rad/s: one Gaussian, so GMR is this line
+        # (Fz is the tool's weight plus a seeded bias, 6-7.5 N).
+        policy = GMRaPolicy(loop.gmm_line(), loop.SPEC, velocity_limits=np.full(6, 10.0))
+        expected = np.array([policy.update(int(s), wk) for s, wk in zip(w_t, wrench)])
+        n = len(c_t)
+        np.testing.assert_allclose(c_vel, expected[:n], rtol=1e-12, atol=0)
+        line = 0.4 + 0.2 * (wrench[:, 2].reshape(-1, 10).mean(axis=1) - 6.8)
+        np.testing.assert_allclose(c_vel[9::10, 0], line[: len(c_vel[9::10])], rtol=1e-9)
+        assert np.all(c_vel[:, 1:] == 0) and 0.1 < c_vel[10:, 0].mean() < 0.7
+        # The sim applies at tick k the command stamped k - d and integrates it for one tick.
+        k_end = len(j_t) - 1
+        turned = q[k_end, 0] - q[0, 0]
+        commanded = 1e-3 * c_vel[: k_end - d, 0].sum()
+        assert commanded > 0.05, commanded
+        assert abs(turned - commanded) < 0.03 * commanded + 2e-4, (turned, commanded)
+        assert np.all(np.abs(q[k_end, 1:] - q[0, 1:]) < 2e-3)
 
 
 def _position_model(tmp_path):
