@@ -282,7 +282,8 @@ def test_a_notice_arriving_while_data_is_taken_runs_before_that_data():
         while (pub_episode.get_subscription_count() < 1 or pub_data.get_subscription_count() < 1) \
                 and time.monotonic() < deadline:
             time.sleep(0.01)
-        assert pub_data.get_subscription_count() == 1, "the receiver never matched"
+        assert pub_data.get_subscription_count() == 1, "the receiver never matched on data"
+        assert pub_episode.get_subscription_count() == 1, "the receiver never matched on episode"
 
         def send(pub, text):
             pub.publish(String(data=text))
