@@ -27,27 +27,28 @@ def test_sim_applies_wrench_commands_in_lockstep(tmp_path):
 
     from lfd_nodes.nodes import qos
 
-    rclpy.init()
-    node = Node("tiny_wrench_controller")
     got = {"joints": [], "raw": 0, "mocap": [], "episode": []}
-    pub = node.create_publisher(WrenchStamped, "robot/wrench_command", qos.STREAM)
-
-    def on_joints(msg):
-        got["joints"].append((msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec,
-                              np.array(msg.position)))
-        w = WrenchStamped()
-        w.header.stamp = msg.header.stamp
-        w.header.frame_id = "ft_sensor_base_aligned"
-        w.wrench.force.x = FORCE_X
-        pub.publish(w)
-
-    node.create_subscription(JointState, "joint_states", on_joints, qos.STREAM)
-    node.create_subscription(WrenchStamped, "ft_sensor/raw",
-                             lambda m: got.__setitem__("raw", got["raw"] + 1), qos.STREAM)
-    node.create_subscription(PoseStamped, "mocap/leg", lambda m: got["mocap"].append(m), qos.STREAM)
-    node.create_subscription(String, "episode", lambda m: got["episode"].append(json.loads(m.data)),
-                             qos.EVENTS)
+    rclpy.init()
+    node = None
     try:
+        node = Node("tiny_wrench_controller")
+        pub = node.create_publisher(WrenchStamped, "robot/wrench_command", qos.STREAM)
+
+        def on_joints(msg):
+            got["joints"].append((msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec,
+                                  np.array(msg.position)))
+            w = WrenchStamped()
+            w.header.stamp = msg.header.stamp
+            w.header.frame_id = "ft_sensor_base_aligned"
+            w.wrench.force.x = FORCE_X
+            pub.publish(w)
+
+        node.create_subscription(JointState, "joint_states", on_joints, qos.STREAM)
+        node.create_subscription(WrenchStamped, "ft_sensor/raw",
+                                 lambda m: got.__setitem__("raw", got["raw"] + 1), qos.STREAM)
+        node.create_subscription(PoseStamped, "mocap/leg", lambda m: got["mocap"].append(m), qos.STREAM)
+        node.create_subscription(String, "episode", lambda m: got["episode"].append(json.loads(m.data)),
+                                 qos.EVENTS)
         with Graph("table_assembly", log_dir=tmp_path / "logs") as g:
             g.start(NodeSpec("sim", params={
                 "pacing": "lockstep", "episodes": 1, "episode_duration_s": DURATION_S,
@@ -58,16 +59,20 @@ def test_sim_applies_wrench_commands_in_lockstep(tmp_path):
             while time.monotonic() < deadline and not any(e["event"] == "end" for e in got["episode"]):
                 rclpy.spin_once(node, timeout_sec=0.05)
                 g.check_running()
-            end = time.monotonic() + 0.5
-            while time.monotonic() < end:  # the last messages in flight
+            # the last messages in flight (other topics than the notice's): until every tick's
+            # joint state and raw wrench and the mocap samples are in, bounded
+            n = int(round(DURATION_S / 0.001))
+            end = time.monotonic() + 10.0
+            while time.monotonic() < end and (len(got["joints"]) < n or got["raw"] < n
+                                              or len(got["mocap"]) < 30 * DURATION_S - 1):
                 rclpy.spin_once(node, timeout_sec=0.05)
     finally:
-        node.destroy_node()
+        if node is not None:
+            node.destroy_node()
         rclpy.shutdown()
     ends = [e for e in got["episode"] if e["event"] == "end"]
     assert ends, f"no episode end notice; got {got['episode']}"
     assert ends[0]["deterministic"], ends[0]
-    n = int(round(DURATION_S / 0.001))
     assert len(got["joints"]) == n and got["raw"] == n, (len(got["joints"]), got["raw"])
     # 30 Hz mocap of the active leg, in the mocap frame, stamped on sim ticks
     assert abs(len(got["mocap"]) - 30 * DURATION_S) <= 1, len(got["mocap"])
