@@ -2,7 +2,7 @@
 
 ``.venv/bin/python bench/offline_ball_in_box.py data/ball_in_box/t0 [--model FILE] [--random 20] [--overshoot 0] [--cap 20]
 [--jobs 2] [--output-kind pose|velocity] [--rate-window 0.2|0] [--k 4] [--states 2:10] [--states-cap 20|0] [--pose-lead 0.4]
-[--output-joints joint_5,joint_6] [--policy rules]``
+[--output-joints joint_5,joint_6] [--start-motion 0.04] [--policy rules]``
 
 The learner is :func:`lfd_nodes.jobs.learn.learn` (or ``--model`` reuses a file), the policy
 :meth:`lfd_nodes.control.gmra_policy.GMRaPolicy.from_file` with the controller node's defaults, the loop
@@ -69,6 +69,9 @@ def main(argv=None) -> int:
                     help="extend the BIC sweep up to this many states when its lowest BIC is at the top "
                          "(default: the learner's, 20; 0 = keep to --states)")
     ap.add_argument("--pose-lead", type=float, default=None)
+    ap.add_argument("--start-motion", type=float, default=None,
+                    help="rad: drop each demonstration's samples before the person's first move (the learner's "
+                         "--start-motion; default: the learner's, keep every sample)")
     ap.add_argument("--output-joints", default="", help="comma-separated, e.g. joint_5,joint_6")
     ap.add_argument("--policy", choices=("learned", "rules"), default="learned")
     a = ap.parse_args(argv)
@@ -86,6 +89,8 @@ def main(argv=None) -> int:
             kw["output_joints"] = a.output_joints.split(",")
         if a.pose_lead is not None:
             kw["pose_lead_s"] = a.pose_lead
+        if a.start_motion is not None:
+            kw["start_motion_rad"] = a.start_motion or None
         if a.states_cap is not None:
             kw["states_cap"] = a.states_cap or None
         model = Path(tempfile.mkdtemp(prefix="bib_offline_")) / "hmm_bic.npz"

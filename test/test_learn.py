@@ -10,7 +10,7 @@ from lfd_nodes.bag import BagWriter, open_bag
 from lfd_nodes.bag.dataset import DatasetError, load_dataset
 from lfd_nodes.bag.metadata import config_hash
 from lfd_nodes.jobs.learn import (LearnError, check_settings, intended_motion, learn, load_training_data, main,
-                                  parse_states)
+                                  parse_states, training_settings)
 from lfd_nodes.learning.model_io import load_model
 from test_dataset import write_bag
 
@@ -369,3 +369,63 @@ def test_table_learner_names_a_cut_bag_and_writes_nothing(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("learn_table: ") and "demo_000.mcap" in err and "recover" in err, err
     assert not out.exists()
+
+
+def _hesitant_demo(rng, rest_ticks):
+    """A person who waits ``rest_ticks`` ms with the hand still (the pose wanders by < 0.01 rad, the
+    wrench is the rest's), then moves: joint_6 turns 0.3 rad/s, joint_5 −0.2 rad/s, for 1.5 s."""
+    move = 1500
+    n = rest_ticks + move
+    vel = np.zeros((n, 6))
+    vel[rest_ticks:, 5], vel[rest_ticks:, 4] = 0.3, -0.2
+    q = np.cumsum(vel, axis=0) * 1e-3
+    q[:rest_ticks] += 0.008 * np.sin(np.arange(rest_ticks)[:, None] * 2e-3 * np.pi)   # the hand's wander
+    tx = np.where(np.arange(n) < rest_ticks, 0.05, 0.05 - 0.4 * q[:, 5]) + 0.002 * rng.normal(size=n)
+    wrench = np.column_stack([0.01 * rng.normal(size=n), 0.01 * rng.normal(size=n), -7.8 + 0.01 * rng.normal(size=n),
+                              tx, 0.02 + 0.002 * rng.normal(size=n), 0.001 * rng.normal(size=n)])
+    return wrench, vel, q
+
+
+@pytest.fixture(scope="module")
+def hesitant(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("hesitant") / "run0"
+    folder.mkdir()
+    rng = np.random.default_rng(4)
+    for i, rest in enumerate((600, 1000, 0)):
+        write_bag(folder / f"demo_{i:03d}.mcap", *_hesitant_demo(rng, rest), index=i, seed=i)
+    return folder
+
+
+def test_the_samples_before_the_persons_first_move_are_not_learned(hesitant, tmp_path):
+    """Each demonstration loses its samples from before the first move (a joint > 0.04 rad from the
+    start pose) minus the pose lead: the first sample kept is the first whose intended pose is the
+    move; the header says how many, and :func:`training_settings` reads the same data back."""
+    lines = []
+    _, report = learn(hesitant, tmp_path / "h.npz", rig="ball_in_box", k=1, n_states_range=(2, 2),
+                      start_motion_rad=0.04, sensitivity=False, progress=lines.append)
+    raw = load_dataset(hesitant, rate_hz=50)
+    # joint_6 passes 0.04 rad 133 ms into the move: first in the grid point of the period that ends
+    # at 140 ms (q is each 20 ms period's last tick), index 6 from the move's start; the lead is 20
+    onsets = [600 // 20 + 6, 1000 // 20 + 6, 6]
+    expected = [max(0, o - 20) for o in onsets]
+    assert report["start_motion"] == {"threshold_rad": 0.04, "lead_periods": 20, "dropped_samples": expected}
+    assert report["training"]["lengths"] == [n - d for n, d in zip(raw.lengths.tolist(), expected)]
+    assert any("before the person's first move" in ln for ln in lines), lines
+    settings = training_settings(report)
+    assert settings["start_motion_rad"] == 0.04
+    data = load_training_data(hesitant, **settings)
+    assert data.lengths.tolist() == report["training"]["lengths"]
+    sel = report["features"]["selected_indices"]
+    np.testing.assert_allclose(report["scaling"]["mean"], np.hstack([data.inputs[:, sel], data.outputs]).mean(0))
+    # what is left of each rest are the lead's samples, whose intended pose is already the move
+    for sl, d in zip(data.demo_slices(), expected):
+        if d:
+            assert np.abs(data.outputs[sl][0]).max() > 0.04
+    # off (the default): every sample, and a header that says so (a model from before the option reads
+    # the same way)
+    _, full = learn(hesitant, tmp_path / "f.npz", rig="ball_in_box", k=1, n_states_range=(2, 2),
+                    sensitivity=False, progress=_quiet([]))
+    assert full["start_motion"] is None and full["training"]["lengths"] == raw.lengths.tolist()
+    assert training_settings({k: v for k, v in full.items() if k != "start_motion"})["start_motion_rad"] is None
+    with pytest.raises(LearnError, match="start_motion_rad -0.1"):
+        learn(hesitant, tmp_path / "x.npz", rig="ball_in_box", start_motion_rad=-0.1, progress=_quiet([]))

@@ -110,6 +110,23 @@ offline filter that does not delay the motion against the wrench), cut-off
 before the closed-loop trials). ``output_cutoff_hz=None`` learns the raw
 commands. The inputs are not filtered here (the controller sees them as the
 filter node gives them).
+
+The person's hesitation (``start_motion_rad``, off by default)
+-------------------------------------------------------------
+A demonstration starts with the person still: the hesitation before the
+first move plus the perception delay (the teacher profiles: 0.15–1.2 s, before
+the speed factor, and 0.10–0.21 s). Those samples pair the ball at rest at its start place with
+"hold the start pose", and on dataset g0 one HMM state blended them, at
+trained position 6's corner, with the ball rolling along the hole wall, so a
+ball reaching that corner later stayed there (docs/ball_in_box_learning.md
+§14). ``start_motion_rad`` drops each demonstration's samples from before the
+first grid point at which a joint has left the start pose by more than it,
+less the pose lead (:func:`drop_hesitation`); the thesis says nothing of
+trimming its demonstrations. CHOICE: off by default. Measured in the
+in-process loop on g0, g1, g2 (§14): with 0.04 rad every trained trial of g0
+goes out (26/30 before), but g1 and g2 lose 1–4 trials each, 87/90 against
+86/90 over the three, and no threshold tried made every trained trial go out
+on all three; the option stays for other data.
 """
 from __future__ import annotations
 
@@ -148,6 +165,11 @@ DEFAULT_OUTPUT_KIND = "pose"
 DEFAULT_POSE_LEAD_S = 0.4
 #: s, window of the wrench rates offered to the MI selection (None: the wrench only, the default).
 DEFAULT_RATE_WINDOW_S = None
+#: rad, how far a joint must leave the start pose for the person's first move (:func:`drop_hesitation`;
+#: module notes, "The person's hesitation"); None (the default) keeps every sample.
+DEFAULT_START_MOTION_RAD = None
+#: rad, the threshold the option was tried with (module notes, "The person's hesitation").
+START_MOTION_RAD = 0.04
 #: s, the rate window the option was tried with (docs/ball_in_box_learning.md §5).
 RATE_WINDOW_S = 0.2
 SELECTIONS = ("mifs_u", "threshold")
@@ -307,13 +329,45 @@ def pose_lead(q, lengths, rate_hz, lead_s):
     return _per_demo(q, lengths, ahead)
 
 
+def drop_hesitation(data, threshold_rad, lead_periods):
+    """Each demonstration without its leading samples from before the person's first move.
+
+    The first move is the first grid point at which a joint has left the demonstration's start
+    pose by more than ``threshold_rad`` (any joint, measured ``q``); the samples from
+    ``lead_periods`` before it on are kept (with pose outputs ``lead_periods`` is the pose lead,
+    so the first sample kept is the first whose intended pose is the move). A demonstration that
+    never moves that far is kept whole. Returns ``(dataset, dropped)``, ``dropped`` the number of
+    samples dropped per demonstration (module notes, "The person's hesitation").
+    """
+    keep, dropped = [], []
+    for sl in data.demo_slices():
+        moved = np.abs(data.q[sl] - data.q[sl.start]).max(axis=1) > threshold_rad
+        cut = max(0, int(np.argmax(moved)) - int(lead_periods)) if moved.any() else 0
+        keep.append(np.arange(sl.start + cut, sl.stop))
+        dropped.append(cut)
+    idx = np.concatenate(keep) if keep else np.zeros(0, dtype=int)
+    return dataclasses.replace(data, inputs=data.inputs[idx], outputs=data.outputs[idx], q=data.q[idx],
+                               stamps_ns=data.stamps_ns[idx],
+                               lengths=np.array([len(k) for k in keep], dtype=data.lengths.dtype)), dropped
+
+
+def hesitation_lead_periods(rate_hz, output_kind, pose_lead_s) -> int:
+    """Grid points kept before the first move (:func:`drop_hesitation`): the pose lead with pose
+    outputs, none with velocity outputs."""
+    return int(round(pose_lead_s * rate_hz)) if output_kind == "pose" else 0
+
+
 def load_training_data(folder, *, rate_hz, output_cutoff_hz=DEFAULT_OUTPUT_CUTOFF_HZ, output_kind="velocity",
-                       pose_lead_s=DEFAULT_POSE_LEAD_S, rate_window_s=None, output_joints=None, **load):
+                       pose_lead_s=DEFAULT_POSE_LEAD_S, rate_window_s=None, output_joints=None,
+                       start_motion_rad=None, **load):
     """:func:`load_dataset` turned into what the models fit: inputs the candidates of
     :func:`candidate_inputs`; outputs :func:`intended_motion` (``output_kind="velocity"``, low-passed
     at ``output_cutoff_hz``, None = raw) or :func:`pose_lead` (``"pose"``; named ``<joint>/pose_lead``).
     ``output_joints`` (names) keeps only those joints' output columns (None: every joint).
-    :func:`training_settings` gives these keywords back from a model header."""
+    ``start_motion_rad`` (None: keep every sample) drops each demonstration's samples from before
+    the person's first move (:func:`drop_hesitation`, after the features and outputs are made, so
+    the first sample kept has its true history; the wrench rates, for one, are computed over the
+    whole demonstration). :func:`training_settings` gives these keywords back from a model header."""
     data = load_dataset(folder, rate_hz=rate_hz, **load)
     inputs, names = candidate_inputs(data.inputs, data.lengths, data.rate_hz, rate_window_s)
     data = dataclasses.replace(data, inputs=inputs, input_names=names)
@@ -323,6 +377,8 @@ def load_training_data(folder, *, rate_hz, output_cutoff_hz=DEFAULT_OUTPUT_CUTOF
     elif output_cutoff_hz is not None:
         data = dataclasses.replace(data, outputs=intended_motion(data.outputs, data.lengths, data.rate_hz,
                                                                  output_cutoff_hz))
+    if start_motion_rad is not None:
+        data, _ = drop_hesitation(data, start_motion_rad, hesitation_lead_periods(data.rate_hz, output_kind, pose_lead_s))
     if output_joints is None:
         return data
     unknown = [j for j in output_joints if j not in data.joint_names]
@@ -335,12 +391,14 @@ def load_training_data(folder, *, rate_hz, output_cutoff_hz=DEFAULT_OUTPUT_CUTOF
 
 def training_settings(header) -> dict:
     """The :func:`load_training_data` keywords a model (its header extra, or the learn report) was
-    fitted with; a header from before pose outputs and rates reads as velocity outputs, wrench only."""
+    fitted with; a header from before pose outputs and rates reads as velocity outputs, wrench only,
+    and one from before the hesitation was dropped (no ``start_motion``) keeps every sample."""
     kind = header.get("output_kind", "velocity")
     return {"rate_hz": header["learning_rate_hz"], "decimation": header.get("decimation", "mean"),
             "output_kind": kind, "pose_lead_s": header.get("output_lead_s", DEFAULT_POSE_LEAD_S),
             "rate_window_s": (header.get("features") or {}).get("rate_window_s"),
             "output_joints": (header.get("provenance") or {}).get("config", {}).get("output_joints"),
+            "start_motion_rad": (header.get("start_motion") or {}).get("threshold_rad"),
             "output_cutoff_hz": (header.get("output_filter") or {}).get("cutoff_hz")}
 
 
@@ -438,7 +496,7 @@ def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_ra
           selection="mifs_u", k=3, phi=0.4, seed=0, split="train", inputs=topics.FT_COMPENSATED,
           outputs=topics.JOINT_COMMAND, decimation="mean", output_cutoff_hz=DEFAULT_OUTPUT_CUTOFF_HZ,
           output_kind=DEFAULT_OUTPUT_KIND, pose_lead_s=DEFAULT_POSE_LEAD_S, rate_window_s=DEFAULT_RATE_WINDOW_S,
-          output_joints=None, sensitivity=True, progress=print):
+          output_joints=None, start_motion_rad=DEFAULT_START_MOTION_RAD, sensitivity=True, progress=print):
     """Learn an HMM from a dataset folder and save it (see the module notes).
 
     Parameters
@@ -477,6 +535,10 @@ def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_ra
         Window of the wrench rates offered to the selection (:func:`candidate_inputs`); None: wrench only.
     output_joints : sequence of str or None
         Model only these joints' outputs (the controller commands the others 0); None: every joint.
+    start_motion_rad : float or None
+        Drop each demonstration's samples from before the person's first move, a joint leaving the
+        start pose by more than this (:func:`drop_hesitation`; module notes, "The person's
+        hesitation"); None keeps every sample.
     sensitivity : bool
         Also report the BIC pick at 0.5× and 2× the learning rate.
     progress : callable(str)
@@ -502,6 +564,10 @@ def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_ra
     check_settings(rate_hz, selection, k, phi, output_cutoff_hz, output_kind, pose_lead_s, rate_window_s)
     if states_cap is not None and not (isinstance(states_cap, int) and states_cap >= 1):
         raise LearnError(f"states_cap {states_cap!r} must be an int >= 1, or None to keep to the range")
+    if start_motion_rad is not None and not (isinstance(start_motion_rad, (int, float))
+                                             and 0 < start_motion_rad < np.pi):
+        raise LearnError(f"start_motion_rad {start_motion_rad!r} must be a number of rad in (0, pi) "
+                         "(--start-motion 0, or None, keeps every sample)")
     if output_kind == "pose":
         output_cutoff_hz = None   # the arm's measured pose carries no hand tremor worth filtering
     folder = Path(dataset_folder)
@@ -509,8 +575,16 @@ def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_ra
     t_start = time.monotonic()
     load = dict(split=split, inputs=inputs, outputs=outputs, decimation=decimation, rig=rig,
                 output_cutoff_hz=output_cutoff_hz, output_kind=output_kind, pose_lead_s=pose_lead_s,
-                rate_window_s=rate_window_s, output_joints=None if output_joints is None else list(output_joints))
-    data = load_training_data(folder, rate_hz=rate_hz, **load)
+                rate_window_s=rate_window_s, output_joints=None if output_joints is None else list(output_joints),
+                start_motion_rad=None if start_motion_rad is None else float(start_motion_rad))
+    data = load_training_data(folder, rate_hz=rate_hz, **dict(load, start_motion_rad=None))
+    dropped = [0] * data.n_demos
+    if start_motion_rad is not None:
+        data, dropped = drop_hesitation(data, load["start_motion_rad"],
+                                        hesitation_lead_periods(data.rate_hz, output_kind, pose_lead_s))
+        progress(f"dropped each demonstration's samples before the person's first move (a joint > "
+                 f"{start_motion_rad:g} rad from the start pose): median {np.median(dropped) / data.rate_hz:.2f} s, "
+                 f"{sum(dropped)} samples in all")
     progress(f"{data.n_demos} demonstration(s), {data.n_samples} samples at {data.rate_hz:g} Hz from {folder}")
     for note in data.notes:
         progress(f"note: {note}")
@@ -551,7 +625,7 @@ def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_ra
               "inputs": inputs, "outputs": outputs, "decimation": decimation, "hmm": HMM_SETTINGS,
               "output_cutoff_hz": output_cutoff_hz, "output_kind": output_kind,
               "pose_lead_s": pose_lead_s if output_kind == "pose" else None, "rate_window_s": rate_window_s,
-              "output_joints": load["output_joints"]}
+              "output_joints": load["output_joints"], "start_motion_rad": load["start_motion_rad"]}
     columns = [names[i] for i in selected] + list(data.output_names)
     extra = {
         "model_format": MODEL_FORMAT, "model_format_version": MODEL_FORMAT_VERSION,
@@ -560,6 +634,10 @@ def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_ra
         "decimation": decimation,
         "output_kind": output_kind,
         "output_lead_s": float(pose_lead_s) if output_kind == "pose" else None,
+        "start_motion": (None if start_motion_rad is None else
+                         {"threshold_rad": load["start_motion_rad"],
+                          "lead_periods": hesitation_lead_periods(data.rate_hz, output_kind, pose_lead_s),
+                          "dropped_samples": [int(d) for d in dropped]}),
         "output_filter": (None if output_cutoff_hz is None else
                           {"kind": "butterworth_zero_phase", "order": OUTPUT_FILTER_ORDER,
                            "cutoff_hz": float(output_cutoff_hz)}),
@@ -673,6 +751,10 @@ def main(argv=None) -> int:
                     help=f"s, window of the wrench rates offered to the MI selection as candidates (default 0 = "
                          f"the wrench only; tried: {RATE_WINDOW_S:g})")
     ap.add_argument("--output-joints", default="", help="comma-separated joints to model (default: every joint)")
+    ap.add_argument("--start-motion", type=float, default=DEFAULT_START_MOTION_RAD or 0.0,
+                    help=f"rad: drop each demonstration's samples from before the person's first move, a joint "
+                         f"leaving the start pose by more than this (default 0 = keep every sample; tried: "
+                         f"{START_MOTION_RAD:g})")
     ap.add_argument("--no-sensitivity", action="store_true", help="skip the 0.5x / 2x learning-rate check")
     a = ap.parse_args(argv)
     out = a.out or default_model_path(a.rig, a.dataset)
@@ -682,7 +764,8 @@ def main(argv=None) -> int:
                           k=a.k, phi=a.phi, seed=a.seed, split=a.split, inputs=a.inputs, outputs=a.outputs,
                           output_cutoff_hz=a.output_cutoff or None, output_kind=a.output_kind,
                           pose_lead_s=a.pose_lead, rate_window_s=a.rate_window or None,
-                          output_joints=[j for j in a.output_joints.split(",") if j] or None, sensitivity=not a.no_sensitivity, progress=lambda line: print(line, flush=True))
+                          output_joints=[j for j in a.output_joints.split(",") if j] or None,
+                          start_motion_rad=a.start_motion or None, sensitivity=not a.no_sensitivity, progress=lambda line: print(line, flush=True))
     except (DatasetError, LearningError) as exc:
         print(f"learn: {exc}", file=sys.stderr)
         return 1
