@@ -12,6 +12,7 @@ timeout, and reaps every process it started.
 from __future__ import annotations
 
 import json
+import operator
 import os
 import signal
 import subprocess
@@ -30,6 +31,8 @@ _SECURITY_OFF = ("false", "0", "no", "off")
 DISCOVERY_RANGES = ("SUBNET", "LOCALHOST", "OFF", "SYSTEM_DEFAULT")
 BUILTIN_TRANSPORTS = ("DEFAULT", "DEFAULTv6", "SHM", "UDPv4", "UDPv6", "LARGE_DATA", "LARGE_DATAv6")
 STATIC_PEER_MAX_LENGTH = 256  # RMW_DISCOVERY_OPTIONS_STATIC_PEERS_MAX_LENGTH
+#: The highest domain id Fast DDS can take (its port formula, 7400 + 250 d, overflows above it).
+MAX_DOMAIN_ID = 232
 
 
 class LaunchError(RuntimeError):
@@ -86,6 +89,45 @@ def check_security_env(env) -> None:
             "stack are built without it: refusing to run unprotected. Nothing lfd_nodes sends "
             "is authenticated or encrypted (docs/multihost.md); unset "
             f"{' '.join(f.split('=')[0] for f in found)} to run without security.")
+
+
+def check_domain_id(value, source: str = "ROS_DOMAIN_ID") -> int:
+    """``value`` (an int, or the text of ``ROS_DOMAIN_ID``) as a domain id 0..:data:`MAX_DOMAIN_ID`,
+    else LaunchError naming it.
+
+    Text must be plain decimal digits: rcl reads the variable with ``strtoul(..., 0)``, so
+    ``abc`` stops every node with a traceback, ``-1`` silently means the default domain 0,
+    ``010`` is octal 8, ``0x10`` is 16 and ``12abc`` or `` 7`` run in 12 and 7 -- each a
+    domain other than the one the user meant, where another rig may be running."""
+    if isinstance(value, str):
+        text = value
+        if not (text.isascii() and text.isdigit()):
+            raise LaunchError(f"{source}={text!r} is not a domain id: it must be a whole number "
+                              f"0..{MAX_DOMAIN_ID} in plain digits, e.g. {source}=61")
+        if len(text) > 1 and text.startswith("0"):
+            raise LaunchError(f"{source}={text!r} has a leading zero, which rcl reads as an octal "
+                              f"number; write {source}={text.lstrip('0') or '0'}")
+        value = int(text)
+    else:
+        try:
+            if isinstance(value, bool):
+                raise TypeError
+            value = operator.index(value)
+        except TypeError:
+            raise LaunchError(f"{source} is not a domain id (a whole number 0..{MAX_DOMAIN_ID}): "
+                              f"{value!r}") from None
+    if not 0 <= value <= MAX_DOMAIN_ID:
+        raise LaunchError(f"{source} must be 0..{MAX_DOMAIN_ID} (Fast DDS's range), got {value}")
+    return value
+
+
+def domain_id_from_env(env) -> int | None:
+    """``ROS_DOMAIN_ID`` of ``env`` checked by :func:`check_domain_id`; None when it is unset or
+    empty (rcl's default domain 0)."""
+    value = env.get("ROS_DOMAIN_ID")
+    if value is None or value == "":
+        return None
+    return check_domain_id(value)
 
 
 def _check_discovery_range(value: str, source: str) -> str:
@@ -204,9 +246,9 @@ class Graph:
         self.env.update(discovery_env(self.env, discovery_range=discovery_range,
                                       static_peers=static_peers, transports=transports))
         if domain_id is not None:
-            if not 0 <= int(domain_id) <= 232:
-                raise LaunchError(f"ROS_DOMAIN_ID must be 0..232, got {domain_id}")
-            self.env["ROS_DOMAIN_ID"] = str(int(domain_id))
+            self.env["ROS_DOMAIN_ID"] = str(check_domain_id(domain_id))
+        else:
+            domain_id_from_env(self.env)   # a bad ROS_DOMAIN_ID stops here, before any node starts
         self.env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
         self.env["PYTHONUNBUFFERED"] = "1"
         self.log_dir = Path(log_dir) if log_dir else None

@@ -15,16 +15,11 @@ fi
 shift
 case "$rig" in
   arm)
-    out="data/arm/$(date +%Y%m%d-%H%M%S)"
-    args=()
-    while [[ $# -gt 0 ]]; do
-      case "$1" in
-        --out) out="$2"; shift 2 ;;
-        *) args+=("$1"); shift ;;
-      esac
-    done
+    # The default --out first: argparse keeps the last one given, so the user's wins (and a
+    # --out without its folder gets argparse's one-line error, not bash's "unbound variable").
     cd "$LFD_ROOT"
-    exec "$LFD_PY" -m lfd_nodes.jobs.record --rig arm --out "$out" --episodes 3 --duration 5 "${args[@]}"
+    exec "$LFD_PY" -m lfd_nodes.jobs.record --rig arm --out "data/arm/$(date +%Y%m%d-%H%M%S)" \
+      --episodes 3 --duration 5 "$@"
     ;;
   ball_in_box)
     cd "$LFD_ROOT"

@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 from lfd_nodes import topics
-from lfd_nodes.launch import Graph, LaunchError, NodeSpec, load_config
+from lfd_nodes.launch import Graph, LaunchError, NodeSpec, domain_id_from_env, load_config
 
 # Ground truth the teacher watches: the sim waits for the teacher and the recorder on it.
 WATCHED = {"ball_in_box": ["task/ball"], "pouring": ["task/volumes"],
@@ -90,9 +90,16 @@ class EpisodeMonitor:
                   + ("" if n.deterministic else "  NON-DETERMINISTIC"), flush=True)
 
     def spin(self, seconds: float):
+        """Take notices for ``seconds``. Ctrl-C or SIGTERM (rclpy's handler shuts the context
+        down, and the next wait raises ExternalShutdownException) raises KeyboardInterrupt."""
+        from rclpy.executors import ExternalShutdownException
+
         end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.loop.spin_once(min(0.05, max(0.0, end - time.monotonic())))
+        try:
+            while time.monotonic() < end:
+                self.loop.spin_once(min(0.05, max(0.0, end - time.monotonic())))
+        except ExternalShutdownException:
+            raise KeyboardInterrupt("the job was stopped") from None
 
     def close(self):
         self.loop.destroy()
@@ -118,13 +125,15 @@ def ensure_domain_id(env=os.environ, pid: int | None = None) -> int:
     picked from the process id (1..91, room for the trial graphs'
     :func:`trial_domain`) and set, so a job run on a machine with another rig
     in the default domain 0 does not hear it (DESIGN.md §2: one rig per
-    domain)."""
-    if not env.get("ROS_DOMAIN_ID"):
+    domain). A set ``ROS_DOMAIN_ID`` that is not a domain id (``abc``, ``-1``, ``010``, 300)
+    raises LaunchError naming it (:func:`lfd_nodes.launch.check_domain_id`)."""
+    own = domain_id_from_env(env)
+    if own is None:
         pid = os.getpid() if pid is None else pid
-        env["ROS_DOMAIN_ID"] = str(1 + pid % (MAX_SAFE_DOMAIN - TRIAL_DOMAINS))
-        print(f"ROS_DOMAIN_ID was not set: this job's rig runs in domain {env['ROS_DOMAIN_ID']}",
-              flush=True)
-    return int(env["ROS_DOMAIN_ID"])
+        own = 1 + pid % (MAX_SAFE_DOMAIN - TRIAL_DOMAINS)
+        env["ROS_DOMAIN_ID"] = str(own)
+        print(f"ROS_DOMAIN_ID was not set: this job's rig runs in domain {own}", flush=True)
+    return own
 
 
 def trial_domain(own: int, k: int) -> int:
@@ -152,7 +161,15 @@ def record(rig: str, out: Path, *, episodes: int, seed: int, pacing: str, durati
     ``ft_filter`` with another design, its output remapped).
     """
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    if not (isinstance(episodes, int) and episodes >= 1):
+        # the sim reads 0 as one endless episode: a job asking for none would never end
+        raise LaunchError(f"episodes must be a whole number >= 1, got {episodes!r}")
+    if out.exists() and not out.is_dir():
+        raise LaunchError(f"{out} is a file, not a folder for the bags")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise LaunchError(f"cannot make the dataset folder {out}: {e.strerror or e}") from None
     existing = sorted(out.glob("*.mcap"))
     if existing:
         raise LaunchError(f"{out} already holds {len(existing)} bag(s); choose a new folder "
@@ -207,7 +224,12 @@ def run_episodes(rig: str, nodes, sim: NodeSpec, *, log_dir: Path, timeout_s: fl
     """Start ``nodes`` then ``sim`` as one graph, follow the episode notices
     until the sim has run its episodes and exited, stop every node, and return
     the monitor (its ``starts``/``ends`` notices). Raises LaunchError naming a
-    node that failed, or when ``what`` takes longer than ``timeout_s``."""
+    node that failed, or when ``what`` takes longer than ``timeout_s``, and before starting
+    anything when ``sim`` is given no episodes (the sim reads ``episodes`` 0 as one endless
+    episode: a job with nothing to run would never end)."""
+    episodes = sim.params.get("episodes")
+    if episodes is not None and not episodes >= 1:
+        raise LaunchError(f"{what}: no episodes to run (episodes={episodes!r}); nothing started")
     t0 = time.monotonic()
     with Graph(rig, log_dir=log_dir) as graph:
         monitor = EpisodeMonitor()
@@ -277,14 +299,22 @@ def summarize(out: Path, monitor: EpisodeMonitor, wall_s: float, pacing: str) ->
 
 
 def main(argv=None) -> int:
+    from lfd_nodes.jobs.cli import count, folder_to_write, positive_float
+
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--rig", required=True)
-    ap.add_argument("--out", required=True, type=Path)
-    ap.add_argument("--episodes", type=int, default=3)
+    ap.add_argument("--rig", required=True, choices=list(TEACHERS))
+    ap.add_argument("--out", required=True, type=folder_to_write)
+    ap.add_argument("--episodes", type=count(1), default=3)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--pacing", choices=["realtime", "lockstep"], default="lockstep")
-    ap.add_argument("--duration", type=float, default=None, help="episode cap, s of sim time")
+    ap.add_argument("--duration", type=positive_float, default=None, help="episode cap, s of sim time")
     a = ap.parse_args(argv)
+    a.out = Path(a.out)
+    try:
+        domain_id_from_env(os.environ)
+    except LaunchError as e:
+        print(f"record: {e}", file=sys.stderr)
+        return 2
     print(f"recording {a.episodes} {a.rig} demonstration(s) ({a.pacing}, seed {a.seed}) into {a.out}",
           flush=True)
     try:
@@ -293,6 +323,10 @@ def main(argv=None) -> int:
     except LaunchError as e:
         print(f"record: {e}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print(f"record: interrupted; every node was stopped (the bags so far are in {a.out})",
+              file=sys.stderr)
+        return 130
     print(f"summary: {s['demos']} demos, {s['messages']} messages, {s['losses']} lost, "
           f"{s['sim_s']:.1f} s of sim time in {s['episode_wall_s']:.1f} s "
           f"(real-time factor {s['real_time_factor']}), job {s['job_wall_s']} s")

@@ -1,0 +1,78 @@
+"""A new user's mistakes on the scripts' command lines end in one message naming what was wrong and
+a non-zero exit, before anything starts: no traceback, no hang, no option silently ignored. The
+jobs are called in-process (their checks run before any graph; a started node fails the test) or
+through their script; nothing here starts a ROS graph."""
+import subprocess
+import sys
+
+import pytest
+
+from lfd_nodes.launch import ROOT, Graph, LaunchError
+
+SCRIPTS = ROOT / "scripts"
+
+
+@pytest.fixture
+def no_graph(monkeypatch):
+    """Any attempt to start a node, or to calibrate a tool, fails the test."""
+    def refuse(*a, **k):
+        pytest.fail("a node was started")
+    monkeypatch.setattr(Graph, "start", refuse)
+    from lfd_nodes.jobs import ball_in_box
+    monkeypatch.setattr(ball_in_box, "ensure_calibration", lambda *a, **k: pytest.fail("calibrated"))
+
+
+def _error(capsys, main, argv):
+    """Run ``main(argv)``; (exit code, stderr). argparse errors exit 2 through SystemExit."""
+    try:
+        rc = main(argv)
+    except SystemExit as e:
+        rc = e.code
+    return rc, capsys.readouterr().err
+
+
+@pytest.fixture
+def afile(tmp_path):
+    f = tmp_path / "notes.txt"
+    f.write_text("x\n")
+    return f
+
+
+# ---------------------------------------------------------------- lfd.sh arm (lfd_nodes.jobs.record)
+@pytest.mark.parametrize("args, named", [
+    (["--episodes", "0"], "argument --episodes: must be a whole number >= 1, got '0'"),   # sim: 0 = endless
+    (["--episodes", "-2"], "got '-2'"),                            # was the sim's traceback in its log
+    (["--duration", "0"], "argument --duration: must be a finite number > 0, got '0'"),
+    (["--duration", "nan"], "got 'nan'"),
+    (["--rig", "nosuch"], "invalid choice: 'nosuch'"),
+])
+def test_record_arguments(tmp_path, no_graph, capsys, args, named):
+    from lfd_nodes.jobs import record
+
+    rc, err = _error(capsys, record.main, ["--rig", "arm", "--out", str(tmp_path / "ds"), *args])
+    assert rc == 2 and named in err, err
+    assert not (tmp_path / "ds").exists()
+
+
+def test_record_out_is_a_file(afile, no_graph, capsys):
+    from lfd_nodes.jobs import record
+
+    rc, err = _error(capsys, record.main, ["--rig", "arm", "--out", str(afile)])
+    assert rc == 2 and f"{afile} is a file, not a folder" in err, err    # was a FileExistsError traceback
+
+
+def test_no_episodes_never_starts_a_graph(tmp_path, no_graph):
+    from lfd_nodes.jobs.record import record, run_episodes
+    from lfd_nodes.launch import NodeSpec
+
+    with pytest.raises(LaunchError, match="episodes must be a whole number >= 1, got 0"):
+        record("arm", tmp_path / "ds", episodes=0, seed=0, pacing="lockstep", duration_s=1.0)
+    with pytest.raises(LaunchError, match="no episodes to run"):
+        run_episodes("arm", [], NodeSpec("sim", params={"episodes": 0}), log_dir=tmp_path, timeout_s=1,
+                     what="trials")
+
+
+def test_lfd_arm_out_without_its_folder():
+    r = subprocess.run([str(SCRIPTS / "lfd.sh"), "arm", "--out"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "argument --out: expected one argument" in r.stderr, r.stderr
+    assert "unbound variable" not in r.stderr
