@@ -44,6 +44,100 @@ def config_path(rig: str) -> Path | None:
     return p if p.exists() else None
 
 
+#: A declared parameter whose default is not a literal in the node's source (any type accepted).
+UNKNOWN_DEFAULT = object()
+#: Parameters rclpy declares on every node.
+RCLPY_PARAMETERS = {"use_sim_time": False, "start_type_description_service": True}
+
+
+def declared_parameters(node: str) -> dict:
+    """``{name: default}`` of the parameters node ``node`` declares, read from its module's
+    source (``lfd_nodes/nodes/<node>.py``: every ``declare_parameter("name", default, ...)``,
+    also through an alias such as ``p = self.declare_parameter``) without importing it, plus
+    rclpy's own (:data:`RCLPY_PARAMETERS`). A default that is not a literal is
+    :data:`UNKNOWN_DEFAULT`.
+
+    rclpy ignores an override of a parameter a node does not declare: ``-p bottle:=1.5l`` (or
+    ``--set sim.bottle=1.5l``) ran the rig without a word; :func:`check_parameter` refuses it."""
+    import ast
+
+    if node not in NODES:
+        raise LaunchError(f"unknown node {node!r}; nodes are {list(NODES)}")
+    tree = ast.parse((Path(__file__).resolve().parent / "nodes" / f"{node}.py").read_text())
+    aliases = {t.id for n in ast.walk(tree) if isinstance(n, ast.Assign)
+               and isinstance(n.value, ast.Attribute) and n.value.attr == "declare_parameter"
+               for t in n.targets if isinstance(t, ast.Name)}
+    out = dict(RCLPY_PARAMETERS)
+    for n in ast.walk(tree):
+        if not isinstance(n, ast.Call) or not n.args:
+            continue
+        f = n.func
+        if not ((isinstance(f, ast.Attribute) and f.attr == "declare_parameter")
+                or (isinstance(f, ast.Name) and f.id in aliases)):
+            continue
+        name = n.args[0]
+        if not (isinstance(name, ast.Constant) and isinstance(name.value, str)):
+            raise LaunchError(f"lfd_nodes/nodes/{node}.py declares a parameter whose name is not a "
+                              "string literal; declared_parameters cannot read it")
+        try:
+            default = ast.literal_eval(n.args[1]) if len(n.args) > 1 else UNKNOWN_DEFAULT
+        except ValueError:
+            default = UNKNOWN_DEFAULT
+        out[name.value] = default
+    return out
+
+
+def _kind(value) -> str:
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, int):
+        return "an integer"
+    if isinstance(value, float):
+        return "a number"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, (list, tuple)):
+        return "a list"
+    return f"a {type(value).__name__}"
+
+
+def check_parameter(node: str, name: str, value, *, text: str | None = None, source: str = "--set"):
+    """``value`` for parameter ``name`` of ``node`` as the node will accept it, else LaunchError
+    naming the parameter (an unknown one with the node's parameters, a wrong type with the
+    declared one): rclpy stops a node with a traceback when an override's type differs from the
+    declared default's (``episode_duration_s:=5`` is an INTEGER for a DOUBLE).
+
+    Conversions made for the user: an integer for a number parameter becomes a float (also in a
+    list); a mapping or list for a string parameter becomes its JSON text (our nodes take
+    structured values as JSON strings: ``rig_params``, ``lockstep_inputs``); a number or boolean
+    for a string parameter becomes ``text``, the value as typed."""
+    declared = declared_parameters(node)
+    if name not in declared:
+        raise LaunchError(f"{source} {node}.{name}: {node} has no parameter {name!r} (rclpy would ignore it "
+                          f"without a word); its parameters: {', '.join(sorted(declared))}")
+    if value is None:
+        raise LaunchError(f"{source} {node}.{name}: no value (write {node}.{name}=VALUE)")
+    default = declared[name]
+    if default is UNKNOWN_DEFAULT:
+        return value
+    if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if isinstance(default, (list, tuple)) and default and all(isinstance(d, float) for d in default) \
+            and isinstance(value, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                for v in value):
+        return [float(v) for v in value]
+    if isinstance(default, str):
+        if isinstance(value, (dict, list)):
+            return json.dumps(value)
+        if not isinstance(value, str):
+            return text.strip() if text is not None else str(value)
+        return value
+    if _kind(value) != _kind(default):
+        raise LaunchError(f"{source} {node}.{name}={text if text is not None else value!r}: {node}'s {name} is "
+                          f"{_kind(default)} (default {default!r}), not {_kind(value)}")
+    return value
+
+
 def load_config(rig: str) -> dict:
     """The rig's parameter file as a dict ``{node: {param: value}}``."""
     p = config_path(rig)

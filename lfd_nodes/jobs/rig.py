@@ -17,24 +17,52 @@ import json
 import signal
 import sys
 import time
+from pathlib import Path
 
 import yaml
 
 from lfd_nodes.jobs.record import TEACHERS
-from lfd_nodes.launch import DISCOVERY_RANGES, NODES, Graph, LaunchError, NodeSpec
+from lfd_nodes.launch import DISCOVERY_RANGES, NODES, Graph, LaunchError, NodeSpec, check_parameter
 
 DEFAULT_NODES = {rig: ["sim", *teachers, "recorder"] for rig, teachers in TEACHERS.items()}
 
 
 def parse_sets(items):
+    """``["node.param=value", ...]`` -> ``{node: {param: value}}``, the value read as YAML (as
+    rcl reads ``-p``). Raises LaunchError naming the item: not ``node.param=value``, an unknown
+    node, a parameter the node does not declare (rclpy would ignore it), a value that is not
+    YAML or not of the parameter's type (:func:`lfd_nodes.launch.check_parameter`)."""
     out: dict[str, dict] = {}
     for item in items:
         key, sep, value = item.partition("=")
-        node, dot, param = key.partition(".")
-        if not sep or not dot or node not in NODES:
+        node, dot, param = key.strip().partition(".")
+        if not sep or not dot or node not in NODES or not param:
             raise LaunchError(f"--set wants node.param=value with node in {list(NODES)}, got {item!r}")
-        out.setdefault(node, {})[param] = yaml.safe_load(value)
+        try:
+            parsed = yaml.safe_load(value)
+        except yaml.YAMLError as e:
+            first = str(e).splitlines()[0] if str(e) else type(e).__name__
+            raise LaunchError(f"--set {item!r}: the value is not valid YAML ({first}); quote a "
+                              "string, write a mapping as JSON (rig_params='{\"bottle\": \"1.5l\"}')") from None
+        out.setdefault(node, {})[param] = check_parameter(node, param, parsed, text=value)
     return out
+
+
+def parse_nodes(text: str | None, rig: str) -> list[str]:
+    """``--nodes a,b`` -> ``["a", "b"]`` (None: the rig's graph), every name checked before any
+    node starts: an unknown name, a repeated one or an empty list is a LaunchError."""
+    if text is None:
+        return list(DEFAULT_NODES[rig])
+    nodes = [n.strip() for n in text.split(",") if n.strip()]
+    if not nodes:
+        raise LaunchError(f"--nodes {text!r} names no node; nodes are {list(NODES)}")
+    unknown = [n for n in nodes if n not in NODES]
+    if unknown:
+        raise LaunchError(f"--nodes: unknown node(s) {unknown}; nodes are {list(NODES)}")
+    repeated = sorted({n for n in nodes if nodes.count(n) > 1})
+    if repeated:
+        raise LaunchError(f"--nodes names {repeated} more than once (one process per node)")
+    return nodes
 
 
 def lockstep_params(rig: str, nodes, sets: dict) -> dict:
@@ -69,7 +97,7 @@ def lockstep_params(rig: str, nodes, sets: dict) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("rig")
+    ap.add_argument("rig", choices=list(DEFAULT_NODES))
     ap.add_argument("--nodes", default=None, help="comma-separated subset (default: the rig's graph)")
     ap.add_argument("--pacing", choices=["realtime", "lockstep"], default=None)
     ap.add_argument("--domain", type=int, default=None, help="ROS_DOMAIN_ID (default: from the environment)")
@@ -84,10 +112,17 @@ def main(argv=None) -> int:
     ap.add_argument("--log-dir", default=None, help="write each node's output to DIR/<node>.log")
     a = ap.parse_args(argv)
     try:
-        nodes = a.nodes.split(",") if a.nodes else DEFAULT_NODES.get(a.rig, ["sim", "haptic", "recorder"])
+        nodes = parse_nodes(a.nodes, a.rig)
         sets = parse_sets(a.set)
+        if absent := [f"{n}.{k}" for n, params in sets.items() if n not in nodes for k in params]:
+            raise LaunchError(f"--set {', '.join(absent)}: not among the nodes started ({', '.join(nodes)})")
         if a.pacing:
+            if "sim" not in nodes:
+                raise LaunchError(f"--pacing sets the sim's pacing, and sim is not among the nodes started "
+                                  f"({', '.join(nodes)})")
             sets.setdefault("sim", {})["pacing"] = a.pacing
+        if a.log_dir and Path(a.log_dir).exists() and not Path(a.log_dir).is_dir():
+            raise LaunchError(f"--log-dir {a.log_dir} is a file, not a folder")
         if extra := lockstep_params(a.rig, nodes, sets):
             sets.setdefault("sim", {}).update(extra)
         graph = Graph(a.rig, domain_id=a.domain, log_dir=a.log_dir, discovery_range=a.discovery,
