@@ -80,3 +80,9 @@ def test_record_refuses_before_starting_a_node(tmp_path, value, monkeypatch, no_
     err = capsys.readouterr().err
     assert err.startswith("record: ") and value in err, err
     assert not (tmp_path / "ds").exists()
+
+
+def test_replay_refuses_before_ros_starts(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "lfd_nodes.nodes.replay", str(tmp_path / "nope.mcap")],
+                       capture_output=True, text=True, timeout=60, cwd=ROOT, env=dict(os.environ, ROS_DOMAIN_ID="abc"))
+    assert r.returncode == 1 and "ROS_DOMAIN_ID='abc'" in r.stderr and "Traceback" not in r.stderr, r.stderr

@@ -23,6 +23,7 @@ Options:
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator
@@ -41,12 +42,23 @@ class ReplayError(BagUsageError):
     """A replay request that cannot be met (no bags, unknown topic, bad option)."""
 
 
+#: A fully qualified ROS 2 topic name (rmw_validate_full_topic_name): tokens of letters, digits
+#: and underscores, none starting with a digit, separated by single slashes.
+_FULL_TOPIC = re.compile(r"(/[A-Za-z_][A-Za-z0-9_]*)+")
+
+
 def absolute(name: str) -> str:
-    """``joint_states`` -> ``/joint_states`` (bags store fully qualified names)."""
+    """``joint_states`` -> ``/joint_states`` (bags store fully qualified names). A name ROS
+    cannot publish on (``a b``, ``a:=b``, ``/1a``, ``a//b``, ``a/``) is a ReplayError naming
+    it, not rclpy's InvalidTopicNameException after the node started."""
     name = name.strip()
     if not name:
         raise ReplayError("empty topic name")
-    return name if name.startswith("/") else "/" + name
+    full = name if name.startswith("/") else "/" + name
+    if not _FULL_TOPIC.fullmatch(full):
+        raise ReplayError(f"{name!r} is not a valid topic name (letters, digits and '_' in tokens separated "
+                          "by '/', no token starting with a digit)")
+    return full
 
 
 def parse_topics(text: str) -> list[str]:
@@ -55,7 +67,9 @@ def parse_topics(text: str) -> list[str]:
 
 
 def parse_remaps(items) -> dict[str, str]:
-    """``["from:=to", ...]`` (or one comma-separated string) -> ``{"/from": "/to"}``."""
+    """``["from:=to", ...]`` (or one comma-separated string) -> ``{"/from": "/to"}``.
+    A remap without ``:=``, with an empty side or an invalid name (:func:`absolute`), or a
+    topic remapped twice, is a ReplayError naming it."""
     if isinstance(items, str):
         items = [i for i in items.split(",") if i.strip()]
     out = {}
@@ -63,7 +77,13 @@ def parse_remaps(items) -> dict[str, str]:
         src, sep, dst = item.partition(":=")
         if not sep or not src.strip() or not dst.strip():
             raise ReplayError(f"remap {item!r} is not 'from:=to'")
-        out[absolute(src)] = absolute(dst)
+        try:
+            a, b = absolute(src), absolute(dst)
+        except ReplayError as e:
+            raise ReplayError(f"remap {item!r}: {e}") from None
+        if a in out and out[a] != b:
+            raise ReplayError(f"remap {item!r}: {a} is already remapped to {out[a]}")
+        out[a] = b
     return out
 
 
@@ -167,6 +187,10 @@ def plan_topics(bag_topics: dict, options: ReplayOptions, *, path: str = "") -> 
         names = [t for t in names if t in options.topics]
     if options.clock:
         names = [t for t in names if t != CLOCK_TOPIC]
+    unplayed = [t for t in options.remap if t not in names]
+    if unplayed:
+        why = ("not played" if all(t in bag_topics for t in unplayed) else "not in the bag")
+        raise ReplayError(f"replay: cannot remap {unplayed}: {why} (played topics of {path}: {sorted(names)})")
     published = {}
     out = []
     for name in names:

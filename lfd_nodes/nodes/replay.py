@@ -28,6 +28,7 @@ Command line (what ``scripts/replay.sh`` runs)::
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 
@@ -215,6 +216,29 @@ class ReplayNode(Node):
                                f"{time.monotonic() - t0:.2f} s ({self.played})")
 
 
+def check_request(a) -> None:
+    """Everything the node would refuse, refused before ROS starts (one ``replay: ...`` line,
+    exit 1, instead of a traceback from rclpy or a refusal after the node was up): the domain,
+    rate and start, topic and remap names, the playlist, and the first bag with its topics."""
+    from lfd_nodes.bag.reader import open_bag
+    from lfd_nodes.bag.replay_core import plan_topics
+    from lfd_nodes.launch import LaunchError, domain_id_from_env
+
+    try:
+        domain_id_from_env(os.environ)
+    except LaunchError as e:
+        raise ReplayError(f"replay: {e}") from None
+    options = ReplayOptions(rate=float(a.rate), loop=a.loop, start_s=float(a.start),
+                            topics=tuple(parse_topics(a.topics)), remap=parse_remaps(a.remap),
+                            clock=not a.no_clock)
+    first = playlist(a.bag)[0]
+    bag = open_bag(first)
+    try:
+        plan_topics(bag.topics, options, path=first)
+    finally:
+        bag.close()
+
+
 def ros_args_from_cli(argv: list[str]) -> list[str]:
     """``BAG [--rate F] ...`` -> the node's ``--ros-args -p ...`` (rest after ``--ros-args`` kept)."""
     from lfd_nodes.launch import _param_arg
@@ -236,7 +260,9 @@ def ros_args_from_cli(argv: list[str]) -> list[str]:
     ap.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
                     help="wait until every played topic has N subscribers")
     a = ap.parse_args(argv)
-    parse_remaps(a.remap)  # reject a bad remap before starting ROS
+    if a.wait_for_subscribers < 0:
+        ap.error(f"argument --wait-for-subscribers: must be a whole number >= 0, got {a.wait_for_subscribers}")
+    check_request(a)
     params = {"bag": a.bag, "rate": float(a.rate), "loop": a.loop, "start_s": float(a.start),
               "topics": a.topics, "remap": ",".join(a.remap), "publish_clock": not a.no_clock,
               "wait_for_subscribers": a.wait_for_subscribers}
