@@ -6,6 +6,7 @@
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/env.sh"
 if [[ $# -eq 0 ]]; then
-  exec "$LFD_PY" -m lfd_nodes.bag --help
+  "$LFD_PY" -m lfd_nodes.bag --help >&2
+  exit 2
 fi
 exec "$LFD_PY" -m lfd_nodes.bag "$@"

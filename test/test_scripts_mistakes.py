@@ -76,3 +76,27 @@ def test_lfd_arm_out_without_its_folder():
     r = subprocess.run([str(SCRIPTS / "lfd.sh"), "arm", "--out"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "argument --out: expected one argument" in r.stderr, r.stderr
     assert "unbound variable" not in r.stderr
+
+
+# ---------------------------------------------------------------- bag.sh
+def test_recover_into_a_folder(tmp_path):
+    """``recover IN DIR --force`` was an IsADirectoryError traceback."""
+    from bag_fixtures import write_demo_bag
+    from lfd_nodes.bag.tools import main
+
+    bag = tmp_path / "demo_000.mcap"
+    write_demo_bag(bag, n=20)
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(bag.read_bytes()[:-40])
+    (tmp_path / "out").mkdir()
+    for extra in ([], ["--force"]):
+        r = subprocess.run([sys.executable, "-m", "lfd_nodes.bag", "recover", str(cut), str(tmp_path / "out"),
+                            *extra], capture_output=True, text=True, timeout=60, cwd=ROOT)
+        assert r.returncode == 1 and "is a folder; name the output file" in r.stderr, r.stderr
+        assert "Traceback" not in r.stderr
+    assert main(["check", str(bag)]) == 0
+
+
+def test_bag_script_without_arguments_exits_non_zero():
+    r = subprocess.run([str(SCRIPTS / "bag.sh")], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "usage:" in r.stderr, (r.returncode, r.stderr)

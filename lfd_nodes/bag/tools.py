@@ -454,6 +454,10 @@ def recover_bag(src, dst=None, *, force=False):
     if os.path.abspath(dst) == os.path.abspath(src) or (
             os.path.exists(dst) and os.path.exists(src) and os.path.samefile(dst, src)):
         raise BagUsageError(f"recover: output {dst} is the input {src}; write to another file")
+    if os.path.isdir(dst):
+        # (--force cannot replace a folder: os.replace failed with a traceback)
+        raise BagUsageError(f"recover: output {dst} is a folder; name the output file, e.g. "
+                            f"{os.path.join(dst, os.path.basename(default_output(src)))}")
     if os.path.exists(dst) and not force:
         raise BagUsageError(f"recover: output {dst} already exists ({os.path.getsize(dst)} bytes); "
                             "choose another name, or pass --force to replace it")
