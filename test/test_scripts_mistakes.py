@@ -78,6 +78,43 @@ def test_lfd_arm_out_without_its_folder():
     assert "unbound variable" not in r.stderr
 
 
+# ---------------------------------------------------------------- learn.sh
+def test_learners_name_a_bag_given_for_its_folder(tmp_path, capsys):
+    from lfd_nodes.jobs import learn, learn_pouring, learn_table
+
+    bag = tmp_path / "demo_000.mcap"
+    bag.write_bytes(b"")
+    for main, argv in ((learn.main, ["ball_in_box", str(bag)]), (learn_pouring.main, [str(bag)]),
+                       (learn_table.main, ["--dataset", str(bag)])):
+        rc, err = _error(capsys, main, argv)
+        assert rc == 1 and "a file, not a dataset folder" in err and str(tmp_path) in err, err
+    rc, err = _error(capsys, learn_table.main, ["--dataset", str(tmp_path / "nope")])
+    assert rc == 1 and "no such dataset folder" in err, err      # was "no *.mcap bags"
+
+
+@pytest.mark.parametrize("main_name, argv, named", [
+    ("learn", ["nosuchrig", "{tmp}"], "invalid choice: 'nosuchrig'"),
+    ("learn_pouring", ["{tmp}", "--k", "0"], "argument --k: must be a whole number >= 1"),
+    ("learn_pouring", ["{tmp}", "--rate", "0"], "argument --rate: must be a finite number > 0"),
+    ("learn_table", ["--dataset", "{tmp}", "--rate", "0"], "argument --rate"),    # a ZeroDivisionError
+    ("learn_table", ["--dataset", "{tmp}", "--components", "0"], "argument --components"),
+])
+def test_learner_arguments(tmp_path, capsys, main_name, argv, named):
+    import importlib
+
+    main = importlib.import_module(f"lfd_nodes.jobs.{main_name}").main
+    rc, err = _error(capsys, main, [a.format(tmp=tmp_path) for a in argv])
+    assert rc == 2 and named in err, err
+
+
+def test_learn_table_rate_zero_is_named(tmp_path):
+    from lfd_nodes.bag.dataset import DatasetError
+    from lfd_nodes.jobs.learn_table import load_table_dataset
+
+    with pytest.raises(DatasetError, match="rate_hz 0 must be a positive number"):
+        load_table_dataset(tmp_path, rate_hz=0)
+
+
 # ---------------------------------------------------------------- bag.sh
 def test_recover_into_a_folder(tmp_path):
     """``recover IN DIR --force`` was an IsADirectoryError traceback."""

@@ -317,6 +317,21 @@ def _load_demo(bag, path, rate_hz, inputs, outputs, joint_states, decimation):
 
 
 # ----------------------------------------------------------------------------- API
+def dataset_bags(folder) -> list:
+    """The ``*.mcap`` files of a dataset folder in name order; DatasetError naming the path when it
+    does not exist, is a file (a bag given for its folder) or holds no bag."""
+    folder = Path(folder)
+    if not folder.exists():
+        raise DatasetError(f"{folder}: no such dataset folder")
+    if not folder.is_dir():
+        raise DatasetError(f"{folder}: a file, not a dataset folder; give the folder of its bags "
+                           f"({folder.parent})")
+    paths = sorted(folder.glob("*.mcap"))
+    if not paths:
+        raise DatasetError(f"{folder}: no *.mcap bags in the dataset folder")
+    return paths
+
+
 def load_dataset(folder, *, split="train", rate_hz, inputs=topic_names.FT_COMPENSATED,
                  outputs=topic_names.JOINT_COMMAND, joint_states=topic_names.JOINT_STATES,
                  decimation="mean", rig=None) -> Dataset:
@@ -363,11 +378,7 @@ def load_dataset(folder, *, split="train", rate_hz, inputs=topic_names.FT_COMPEN
     for name in (inputs, outputs, joint_states):
         if is_forbidden_topic(name):
             raise DatasetError(f"{folder}: topic {name!r} is ground truth (task/...), which the learner may not read (DESIGN.md §2)")
-    if not folder.is_dir():
-        raise DatasetError(f"{folder}: no such dataset folder")
-    paths = sorted(folder.glob("*.mcap"))
-    if not paths:
-        raise DatasetError(f"{folder}: no *.mcap bags in the dataset folder")
+    paths = dataset_bags(folder)
     kept, splits_seen, notes = [], {}, []
     for path in paths:
         bag, sha = open_demo_bag(path)

@@ -725,7 +725,7 @@ def format_summary(report) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("rig")
+    ap.add_argument("rig", choices=["arm", "ball_in_box", *OWN_LEARNERS])   # the other two: their learners named
     ap.add_argument("dataset", type=Path, help="folder of demonstration bags")
     ap.add_argument("--out", type=Path, default=None, help="model file (default models/<rig>/<dataset name>.npz in the checkout)")
     ap.add_argument("--rate", type=float, default=DEFAULT_RATE_HZ, help=f"learning rate, Hz (default {DEFAULT_RATE_HZ:g})")

@@ -580,18 +580,19 @@ def learn_pouring(dataset_folder, out_dir, *, rate_hz=DEFAULT_RATE_HZ, n_states_
 
 
 def main(argv=None) -> int:
+    from lfd_nodes.jobs.cli import count, positive_float
     from lfd_nodes.launch import ROOT
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("dataset", type=Path)
     ap.add_argument("--out-dir", type=Path, default=None, help="default models/pouring/<dataset name>")
-    ap.add_argument("--rate", type=float, default=DEFAULT_RATE_HZ, help="learning rate, Hz")
+    ap.add_argument("--rate", type=positive_float, default=DEFAULT_RATE_HZ, help="learning rate, Hz")
     ap.add_argument("--states", default=f"{DEFAULT_STATES[0]}:{DEFAULT_STATES[1]}",
                     help="numbers of states the HMM's BIC sweep tries, MIN:MAX (as the ball-in-box learner)")
-    ap.add_argument("--states-cap", type=int, default=DEFAULT_STATES_CAP,
+    ap.add_argument("--states-cap", type=count(0), default=DEFAULT_STATES_CAP,
                     help="extend the BIC sweep up to this many states when its lowest BIC is at the "
                          "range's top (0: keep to the range)")
-    ap.add_argument("--k", type=int, default=3)
+    ap.add_argument("--k", type=count(1), default=3)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--hmm-sequences", choices=("drinks", "executions"), default="drinks",
                     help="the HMM's training sequences (module docstring, step 2)")

@@ -76,8 +76,8 @@ from pathlib import Path
 
 import numpy as np
 
-from lfd_nodes.bag.dataset import (WRENCH_NAMES, DatasetError, check_rig, check_wrench_frames, is_forbidden_topic,
-                                 open_demo_bag)
+from lfd_nodes.bag.dataset import (WRENCH_NAMES, DatasetError, check_rig, check_wrench_frames, dataset_bags,
+                                 is_forbidden_topic, open_demo_bag)
 from lfd_nodes.control.impedance_policy import ImpedanceModel, model_columns
 from lfd_nodes.learning.errors import LearningError
 from lfd_nodes.learning.model_io import save_model
@@ -215,10 +215,10 @@ def load_table_dataset(folder, *, rate_hz=DEFAULT_RATE_HZ, split="train", fk=Non
     from lfd_nodes.bag.metadata import read_demo_metadata
     from lfd_nodes.bag.reader import read_joint_states, read_wrench
 
+    if not (isinstance(rate_hz, (int, float)) and np.isfinite(rate_hz) and rate_hz > 0):
+        raise DatasetError(f"rate_hz {rate_hz!r} must be a positive number of Hz")
     folder = Path(folder)
-    paths = sorted(folder.glob("*.mcap"))
-    if not paths:
-        raise DatasetError(f"{folder}: no *.mcap bags")
+    paths = dataset_bags(folder)
     fk = fk or default_fk()
     parts, lengths, bags, shas, metas = [], [], [], [], []
     for path in paths:
@@ -392,14 +392,16 @@ def _fmt(v):
 
 
 def main(argv=None) -> int:
+    from lfd_nodes.jobs.cli import count, positive_float
+
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--dataset", required=True, type=Path)
     ap.add_argument("--out", type=Path, default=None, help="models folder (default models/table_assembly/<dataset name>)")
-    ap.add_argument("--rate", type=float, default=DEFAULT_RATE_HZ)
-    ap.add_argument("--components", type=int, default=N_COMPONENTS)
+    ap.add_argument("--rate", type=positive_float, default=DEFAULT_RATE_HZ)
+    ap.add_argument("--components", type=count(1), default=N_COMPONENTS)
     ap.add_argument("--wrench-floor", type=float, default=WRENCH_FLOOR_NM,
                     help="σ (N·m) of the covariance floor on the wrench features (0.2; 0 = the position floor)")
-    ap.add_argument("--n-init", type=int, default=N_INIT)
+    ap.add_argument("--n-init", type=count(1), default=N_INIT)
     ap.add_argument("--phi", type=float, default=PHI)
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args(argv)
