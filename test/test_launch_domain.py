@@ -82,6 +82,21 @@ def test_record_refuses_before_starting_a_node(tmp_path, value, monkeypatch, no_
     assert not (tmp_path / "ds").exists()
 
 
+def test_lfd_jobs_refuse_before_calibrating(tmp_path, monkeypatch, capsys):
+    """lfd.sh ball_in_box / pouring / table_assembly: the domain is checked first (the calibration,
+    when missing, takes half a minute before the first graph)."""
+    from lfd_nodes.jobs import ball_in_box, pouring, table_assembly
+
+    monkeypatch.setenv("ROS_DOMAIN_ID", "abc")
+    monkeypatch.setattr(ball_in_box, "ensure_calibration", lambda *a, **k: pytest.fail("calibrated"))
+    assert ball_in_box.main(["--out-root", str(tmp_path), "--name", "x"]) != 0
+    assert pouring.main(["--out-root", str(tmp_path), "--name", "x"]) != 0
+    assert table_assembly.main(["--name", "x", "--results", str(tmp_path / "r")]) != 0
+    err = capsys.readouterr().err
+    assert err.count("ROS_DOMAIN_ID='abc'") == 3, err
+    assert not (tmp_path / "x").exists()
+
+
 def test_replay_refuses_before_ros_starts(tmp_path):
     r = subprocess.run([sys.executable, "-m", "lfd_nodes.nodes.replay", str(tmp_path / "nope.mcap")],
                        capture_output=True, text=True, timeout=60, cwd=ROOT, env=dict(os.environ, ROS_DOMAIN_ID="abc"))

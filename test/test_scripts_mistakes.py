@@ -78,6 +78,99 @@ def test_lfd_arm_out_without_its_folder():
     assert "unbound variable" not in r.stderr
 
 
+# ---------------------------------------------------------------- lfd.sh ball_in_box / pouring / table_assembly
+@pytest.mark.parametrize("args, named", [
+    (["--demos-per-position", "0"], "--demos-per-position: must be a whole number >= 1"),   # was an endless episode
+    (["--name", ""], "argument --name: must name a dataset folder"),
+    (["--eval-args=--bogus"], "unrecognized arguments: --bogus"),              # was found after the recording
+    (["--eval-args", "--parallel 0"], "argument --parallel: must be a whole number >= 1"),
+    (["--eval-args", "--methods nope"], "unknown method(s) ['nope']"),
+    (["--record-only", "--eval-args", "--parallel 2"], "--eval-args has no effect with --record-only"),
+    (["--reuse", "--demos-per-position", "2"], "--demos-per-position: recording options"),
+])
+def test_ball_in_box_arguments(tmp_path, no_graph, capsys, args, named):
+    from lfd_nodes.jobs import ball_in_box
+
+    rc, err = _error(capsys, ball_in_box.main, ["--out-root", str(tmp_path), "--name", "x", *args])
+    assert rc == 2 and named in err, err
+
+
+def test_ball_in_box_results_is_a_file(afile, tmp_path, no_graph, capsys):
+    from lfd_nodes.jobs import ball_in_box
+
+    rc, err = _error(capsys, ball_in_box.main, ["--out-root", str(tmp_path), "--results", str(afile)])
+    assert rc == 2 and "is a file, not a folder" in err, err
+
+
+@pytest.mark.parametrize("args, named", [
+    (["--executions", "1"], "argument --executions: must be a whole number >= 2"),
+    (["--drinks", "0"], "argument --drinks: must be a whole number >= 1"),      # was the haptic's traceback
+    (["--duration", "0"], "argument --duration: must be a finite number > 0"),
+    (["--parallel", "0"], "argument --parallel: must be a whole number >= 1"),  # was found after recording
+    (["--reuse", "--record-only"], "--record-only with --reuse leaves nothing to do"),
+    (["--reuse", "--drinks", "3"], "--drinks: recording options"),
+    (["--reuse"], "--reuse: no bags in"),                                       # it recorded a new dataset
+])
+def test_pouring_arguments(tmp_path, no_graph, capsys, args, named):
+    from lfd_nodes.jobs import pouring
+
+    rc, err = _error(capsys, pouring.main, ["--out-root", str(tmp_path), "--name", "x", *args])
+    assert rc in (1, 2) and named in err, err
+    assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("args, named", [
+    (["--demos", "3"], "argument --demos: must be a whole number >= 4"),
+    (["--trials", "0"], "argument --trials: must be a whole number >= 1"),      # 0 trials: an endless episode
+    (["--ablation-leg-trials", "-1"], "must be a whole number >= 0"),
+    (["--dataset", "{tmp}/nope"], "--dataset {tmp}/nope: no such dataset folder"),   # was a traceback
+    (["--dataset", "{tmp}/empty"], "no *.mcap bags"),
+    (["--dataset", "{tmp}/ds", "--demos", "8"], "--demos shapes a recording"),
+    (["--dataset", "{tmp}/ds", "--models", "{tmp}/nope"], "no such models folder"),
+    (["--dataset", "{tmp}/ds", "--models", "{tmp}/empty"], "no full.npz, force_only.npz, leg_only.npz"),
+])
+def test_table_assembly_arguments(tmp_path, no_graph, capsys, args, named):
+    from lfd_nodes.jobs import table_assembly
+
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "ds").mkdir()
+    (tmp_path / "ds" / "demo_000.mcap").write_bytes(b"")
+    args = [a.format(tmp=tmp_path) for a in args]
+    rc, err = _error(capsys, table_assembly.main, ["--name", "x", "--results", str(tmp_path / "r"), *args])
+    assert rc == 2 and named.format(tmp=tmp_path) in err, err
+
+
+@pytest.mark.parametrize("args, named", [
+    (["--parallel", "0"], "argument --parallel: must be a whole number >= 1"),
+    (["--cap", "0"], "argument --cap: must be a finite number > 0"),
+    (["--random", "-1"], "argument --random: must be a whole number >= 0"),
+    (["--methods", ","], "names no method"),
+    (["--trials-per-position", "0", "--random", "0", "--overshoot", "0"], "no trial to run"),
+])
+def test_evaluate_ball_in_box_arguments(tmp_path, no_graph, capsys, args, named):
+    from lfd_nodes.jobs import evaluate_ball_in_box
+
+    rc, err = _error(capsys, evaluate_ball_in_box.main, [str(tmp_path), *args])
+    assert rc == 2 and named in err, err
+
+
+def test_evaluate_jobs_name_a_missing_dataset(tmp_path, no_graph, capsys):
+    from lfd_nodes.jobs import evaluate_ball_in_box, evaluate_pouring
+
+    for main in (evaluate_ball_in_box.main, evaluate_pouring.main):
+        rc, err = _error(capsys, main, [str(tmp_path / "nope"), "--results", str(tmp_path / "r")])
+        assert rc in (1, 2) and "nope: no such dataset folder" in err and "Traceback" not in err, err
+    assert not (tmp_path / "r").exists()
+
+
+def test_evaluate_pouring_report_only_refuses_an_unknown_option(tmp_path, capsys):
+    """``--report-only --reslts DIR`` (a typo) re-rendered the default results/pouring instead."""
+    from lfd_nodes.jobs import evaluate_pouring
+
+    rc, err = _error(capsys, evaluate_pouring.main, ["--report-only", "--reslts", str(tmp_path)])
+    assert rc == 2 and "unrecognized arguments: --reslts" in err, err
+
+
 # ---------------------------------------------------------------- learn.sh
 def test_learners_name_a_bag_given_for_its_folder(tmp_path, capsys):
     from lfd_nodes.jobs import learn, learn_pouring, learn_table

@@ -90,26 +90,56 @@ def dataset_statistics(folder: Path) -> dict:
     }
 
 
+def dataset_name(text: str) -> str:
+    """An argparse type: the dataset's name, a folder under ``--out-root`` (not empty, not ``.``
+    or ``..``: those would record into, or reuse, the root itself or its parent)."""
+    if text.strip() in ("", ".", ".."):
+        raise argparse.ArgumentTypeError(f"must name a dataset folder, got {text!r}")
+    return text
+
+
 def main(argv=None) -> int:
+    import os
+    import shlex
+
+    from lfd_nodes.jobs import evaluate_ball_in_box
+    from lfd_nodes.jobs.cli import ArgumentsError, CheckingParser, count, folder_to_write, recording_only
     from lfd_nodes.jobs.record import record
+    from lfd_nodes.launch import domain_id_from_env
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--name", default=time.strftime("%Y%m%d-%H%M%S"))
+    ap.add_argument("--name", type=dataset_name, default=time.strftime("%Y%m%d-%H%M%S"))
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--demos-per-position", type=int, default=4)
-    ap.add_argument("--out-root", type=Path, default=ROOT / "data" / "ball_in_box")
+    ap.add_argument("--demos-per-position", type=count(1), default=None, help="default 4")
+    ap.add_argument("--out-root", type=folder_to_write, default=ROOT / "data" / "ball_in_box")
     ap.add_argument("--reuse", action="store_true",
                     help="use the dataset already in data/ball_in_box/<name> instead of recording")
     ap.add_argument("--record-only", action="store_true", help="stop after the dataset")
-    ap.add_argument("--results", type=Path, default=ROOT / "results" / "ball_in_box")
+    ap.add_argument("--results", type=folder_to_write, default=ROOT / "results" / "ball_in_box")
     ap.add_argument("--eval-args", default="", help="extra options for lfd_nodes.jobs.evaluate_ball_in_box, quoted")
     a = ap.parse_args(argv)
+    recording_only(ap, a, {"demos_per_position": 4})   # (--seed too, but the docs' commands give it)
+    a.out_root, a.results = Path(a.out_root), Path(a.results)
     out = a.out_root / a.name
+    if a.record_only and a.eval_args:
+        ap.error("--eval-args has no effect with --record-only (there is no evaluation)")
     try:
+        eval_args = shlex.split(a.eval_args)
+    except ValueError as e:
+        ap.error(f"argument --eval-args: {e}")
+    # The evaluation's options are checked now, not after the hour of recording before it.
+    try:
+        ea = evaluate_ball_in_box.build_parser(CheckingParser).parse_args(
+            [str(out), "--results", str(a.results), *eval_args])
+        evaluate_ball_in_box.check_args(ea)
+    except (ArgumentsError, ValueError) as e:
+        ap.error(f"argument --eval-args {a.eval_args!r}: {e}")
+    try:
+        domain_id_from_env(os.environ)
+        if a.reuse and not sorted(out.glob("*.mcap")):
+            raise LaunchError(f"--reuse: no bags in {out}")
         ensure_calibration()
         if a.reuse:
-            if not sorted(out.glob("*.mcap")):
-                raise LaunchError(f"--reuse: no bags in {out}")
             print(f"reusing the dataset in {out}", flush=True)
             s = json.loads((out / "summary.json").read_text()) if (out / "summary.json").exists() else {
                 "demos": len(sorted(out.glob("*.mcap"))), "messages": 0, "losses": 0,
@@ -141,10 +171,8 @@ def main(argv=None) -> int:
     ok = not s["problems"] and s["losses"] == 0 and stats["successes"] == stats["demos"]
     if not ok or a.record_only:
         return 0 if ok else 1
-    from lfd_nodes.jobs import evaluate_ball_in_box
-
     print(f"learning and evaluating on {out} -> {a.results}", flush=True)
-    rc = evaluate_ball_in_box.main([str(out), "--results", str(a.results), *a.eval_args.split()])
+    rc = evaluate_ball_in_box.main([str(out), "--results", str(a.results), *eval_args])
     return rc or 0
 
 

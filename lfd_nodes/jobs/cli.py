@@ -39,3 +39,29 @@ def folder_to_write(text: str) -> str:
     if os.path.exists(text) and not os.path.isdir(text):
         raise argparse.ArgumentTypeError(f"{text} is a file, not a folder")
     return text
+
+
+def recording_only(ap: argparse.ArgumentParser, a, options: dict) -> None:
+    """With ``--reuse`` nothing is recorded: ``options`` (``{dest: default}``, parsed with
+    default None) given with it are an error (they would be ignored); otherwise each None is
+    set to its default."""
+    given = [f"--{k.replace('_', '-')}" for k in options if getattr(a, k) is not None]
+    if a.reuse and given:
+        ap.error(f"{', '.join(given)}: recording options, which --reuse would ignore (the dataset is "
+                 "already recorded); leave them out")
+    for k, default in options.items():
+        if getattr(a, k) is None:
+            setattr(a, k, default)
+
+
+class ArgumentsError(ValueError):
+    """Raised instead of exiting by :class:`CheckingParser` (checking arguments meant for later)."""
+
+
+class CheckingParser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors raise :class:`ArgumentsError` instead of exiting, for
+    arguments a job passes on to a later stage (``--eval-args``): checked at the start, not
+    after the hour of recording that comes before that stage."""
+
+    def error(self, message):
+        raise ArgumentsError(message)

@@ -355,34 +355,61 @@ def _streams_figure(ol, query_bag, trials_dir, idx, path):
     return plots.streams(td, wd, vd, tr, wr, vr, [WRENCH_NAMES[i] for i in idx], list(ARM_JOINTS), path, q_off)
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def build_parser(parser_class=argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The command line (``parser_class``: :class:`lfd_nodes.jobs.cli.CheckingParser` for the
+    ball-in-box job's check of its ``--eval-args`` before it records)."""
+    from lfd_nodes.jobs.cli import count, folder_to_write, positive_float
+
+    ap = parser_class(description=__doc__.split("\n\n")[0])
     ap.add_argument("dataset", type=Path)
-    ap.add_argument("--results", type=Path, default=Path("results/ball_in_box"))
+    ap.add_argument("--results", type=folder_to_write, default="results/ball_in_box")
     ap.add_argument("--methods", default=",".join(METHODS))
-    ap.add_argument("--trials-per-position", type=int, default=3)
-    ap.add_argument("--random", type=int, default=20)
-    ap.add_argument("--overshoot", type=int, default=DEFAULT_OVERSHOOT,
+    ap.add_argument("--trials-per-position", type=count(0), default=3)
+    ap.add_argument("--random", type=count(0), default=20)
+    ap.add_argument("--overshoot", type=count(0), default=DEFAULT_OVERSHOOT,
                     help="overshoot starts: the ball sent rolling past the hole (eval.trials.evaluation_starts)")
-    ap.add_argument("--cap", type=float, default=DEFAULT_CAP_S)
-    ap.add_argument("--parallel", type=int, default=DEFAULT_PARALLEL,
+    ap.add_argument("--cap", type=positive_float, default=DEFAULT_CAP_S)
+    ap.add_argument("--parallel", type=count(1), default=DEFAULT_PARALLEL,
                     help=f"trial graphs at once (default {DEFAULT_PARALLEL}; see DEFAULT_PARALLEL)")
     ap.add_argument("--states", default="2:10")
-    ap.add_argument("--states-cap", type=int, default=DEFAULT_STATES_CAP,
+    ap.add_argument("--states-cap", type=count(0), default=DEFAULT_STATES_CAP,
                     help=f"extend the BIC sweep up to this many states when its lowest BIC is at the top of "
                          f"--states (default {DEFAULT_STATES_CAP}; 0 = keep to --states)")
     ap.add_argument("--split", default="train")
     ap.add_argument("--no-sensitivity", action="store_true")
-    a = ap.parse_args(argv)
+    return ap
+
+
+def check_args(a) -> tuple:
+    """``(n_states_range, methods)`` of parsed arguments, or ValueError naming the bad one."""
     try:
         lo, hi = parse_states(a.states)
     except LearnError as e:
-        print(f"evaluate: --states: {e}", file=sys.stderr)
-        return 2
+        raise ValueError(f"--states: {e}") from None
     methods = tuple(m for m in a.methods.split(",") if m)
     unknown = [m for m in methods if m not in METHODS]
+    if not methods:
+        raise ValueError(f"--methods {a.methods!r} names no method; known: {list(METHODS)}")
     if unknown:
-        print(f"evaluate: unknown method(s) {unknown}; known: {list(METHODS)}", file=sys.stderr)
+        raise ValueError(f"--methods {a.methods!r}: unknown method(s) {unknown}; known: {list(METHODS)}")
+    if a.trials_per_position == 0 and a.random == 0 and a.overshoot == 0:
+        raise ValueError("--trials-per-position, --random and --overshoot are all 0: no trial to run")
+    return (lo, hi), methods
+
+
+def main(argv=None) -> int:
+    ap = build_parser()
+    a = ap.parse_args(argv)
+    a.results = Path(a.results)
+    from lfd_nodes.bag.dataset import DatasetError, dataset_bags
+    from lfd_nodes.launch import LaunchError, domain_id_from_env
+
+    try:
+        (lo, hi), methods = check_args(a)
+        dataset_bags(a.dataset)
+        domain_id_from_env(os.environ)
+    except (ValueError, DatasetError, LaunchError) as e:
+        print(f"evaluate: {e}", file=sys.stderr)
         return 2
     try:
         s = run_evaluation(a.dataset, a.results, methods=methods, trials_per_position=a.trials_per_position,

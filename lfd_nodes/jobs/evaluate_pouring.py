@@ -742,22 +742,35 @@ def main(argv=None) -> int:
         argv.remove("--report-only")
         ap = argparse.ArgumentParser(description="re-render report.md from summary.json")
         ap.add_argument("--results", type=Path, default=Path("results/pouring"))
-        a, _ = ap.parse_known_args(argv)
+        a = ap.parse_args(argv)     # (parse_known_args took `--result DIR` for the default folder)
         try:
             print(rerender_report(a.results))
         except ReportOnlyError as e:
             print(f"evaluate_pouring --report-only: {e}", file=sys.stderr)
             return 1
         return 0
+    import os
+
+    from lfd_nodes.bag.dataset import dataset_bags
+    from lfd_nodes.bag.errors import BagError
+    from lfd_nodes.jobs.cli import count
+    from lfd_nodes.launch import LaunchError, domain_id_from_env
+
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  epilog="--report-only [--results DIR]: no dataset and no trials; report.md made "
                                         "again from DIR/summary.json (and its models and trial bags)")
     ap.add_argument("dataset", type=Path)
     ap.add_argument("--results", type=Path, default=Path("results/pouring"))
-    ap.add_argument("--parallel", type=int, default=2)
+    ap.add_argument("--parallel", type=count(1), default=2)
     a = ap.parse_args(argv)
-    s = run_evaluation(a.dataset, a.results, parallel=a.parallel,
-                       command="python -m lfd_nodes.jobs.evaluate_pouring " + " ".join(argv))
+    try:
+        domain_id_from_env(os.environ)
+        dataset_bags(a.dataset)
+        s = run_evaluation(a.dataset, a.results, parallel=a.parallel,
+                           command="python -m lfd_nodes.jobs.evaluate_pouring " + " ".join(argv))
+    except (BagError, LaunchError, ValueError) as e:     # DatasetError, LearningError too
+        print(f"evaluate_pouring: {e}", file=sys.stderr)
+        return 1
     for r in s["targets"]:
         print(f"{r['what']} | {r['target']} | {r['value']} | {'met' if r['met'] else 'MISSED'}")
     return 0

@@ -102,22 +102,42 @@ def ensure_calibration(rig: str = "pouring") -> Path:
 
 
 def main(argv=None) -> int:
+    import os
+
+    from lfd_nodes.jobs.ball_in_box import dataset_name
+    from lfd_nodes.jobs.cli import count, folder_to_write, positive_float, recording_only
     from lfd_nodes.jobs.record import record
+    from lfd_nodes.launch import domain_id_from_env
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--name", default=time.strftime("%Y%m%d-%H%M%S"))
+    ap.add_argument("--name", type=dataset_name, default=time.strftime("%Y%m%d-%H%M%S"))
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--executions", type=int, default=EXECUTIONS)
-    ap.add_argument("--drinks", type=int, default=DRINKS)
-    ap.add_argument("--duration", type=float, default=TIME_CAP_S, help="cap of one execution, s of sim time")
-    ap.add_argument("--out-root", type=Path, default=ROOT / "data" / "pouring")
-    ap.add_argument("--reuse", action="store_true", help="use data/pouring/<name> if it holds bags")
+    ap.add_argument("--executions", type=count(2), default=None, help=f"default {EXECUTIONS} (train + query)")
+    ap.add_argument("--drinks", type=count(1), default=None, help=f"default {DRINKS}")
+    ap.add_argument("--duration", type=positive_float, default=None,
+                    help=f"cap of one execution, s of sim time (default {TIME_CAP_S:g})")
+    ap.add_argument("--out-root", type=folder_to_write, default=ROOT / "data" / "pouring")
+    ap.add_argument("--reuse", action="store_true", help="use the bags already in data/pouring/<name>")
     ap.add_argument("--record-only", action="store_true")
-    ap.add_argument("--results", type=Path, default=ROOT / "results" / "pouring")
-    ap.add_argument("--parallel", type=int, default=2, help="trial graphs at once")
+    ap.add_argument("--results", type=folder_to_write, default=ROOT / "results" / "pouring")
+    ap.add_argument("--parallel", type=count(1), default=2, help="trial graphs at once")
     a = ap.parse_args(argv)
+    # (--seed too, but the docs' commands give it with --reuse)
+    recording_only(ap, a, {"executions": EXECUTIONS, "drinks": DRINKS, "duration": TIME_CAP_S})
+    if a.reuse and a.record_only:
+        ap.error("--record-only with --reuse leaves nothing to do (no recording, no evaluation)")
+    a.out_root, a.results = Path(a.out_root), Path(a.results)
     out = a.out_root / a.name
-    if a.reuse and list(out.glob("*.mcap")):
+    try:
+        domain_id_from_env(os.environ)
+    except LaunchError as e:
+        print(f"pouring: {e}", file=sys.stderr)
+        return 2
+    if a.reuse:
+        if not list(out.glob("*.mcap")):
+            # (it used to record a new dataset there instead: 15 minutes for a mistyped --name)
+            print(f"pouring: --reuse: no bags in {out}", file=sys.stderr)
+            return 1
         print(f"reusing the dataset {out} ({len(list(out.glob('*.mcap')))} bags)", flush=True)
         return _evaluate(out, a)
     try:
@@ -159,10 +179,15 @@ def main(argv=None) -> int:
 
 
 def _evaluate(dataset: Path, a) -> int:
+    from lfd_nodes.bag.errors import BagError
     from lfd_nodes.jobs.evaluate_pouring import run_evaluation
 
-    s = run_evaluation(dataset, a.results, parallel=a.parallel,
-                       command="scripts/lfd.sh pouring " + " ".join(sys.argv[1:]))
+    try:
+        s = run_evaluation(dataset, a.results, parallel=a.parallel,
+                           command="scripts/lfd.sh pouring " + " ".join(sys.argv[1:]))
+    except (BagError, LaunchError, ValueError) as e:     # a bad dataset or model, named (LearningError too)
+        print(f"pouring: {e}", file=sys.stderr)
+        return 1
     for r in s["targets"]:
         print(f"  {r['what']} | {r['target']} | {r['value']} | {'met' if r['met'] else 'MISSED'}")
     return 0

@@ -215,19 +215,46 @@ def report_only(a) -> int:
     return 0
 
 
+def check_inputs(a) -> None:
+    """``--dataset`` (a folder of bags) and ``--models`` (the three variants' files) checked before
+    anything runs; LaunchError naming what is missing. (A missing dataset used to stop the job with
+    a traceback after the calibration; missing models, inside the first trial graph.)"""
+    from lfd_nodes.bag.dataset import DatasetError, dataset_bags
+    from lfd_nodes.jobs.learn_table import VARIANTS
+
+    if a.dataset is not None:
+        try:
+            dataset_bags(a.dataset)
+        except DatasetError as e:
+            raise LaunchError(f"--dataset {e}") from None
+    if a.models is not None and not a.report_only:
+        if not a.models.is_dir():
+            raise LaunchError(f"--models {a.models}: no such models folder")
+        missing = [f"{v}.npz" for v in VARIANTS if not (a.models / f"{v}.npz").is_file()]
+        if missing:
+            raise LaunchError(f"--models {a.models}: no {', '.join(missing)} (learn them with "
+                              f"scripts/learn.sh table_assembly DATASET --out {a.models})")
+
+
 def main(argv=None) -> int:
+    import os
+
+    from lfd_nodes.bag.errors import BagError
+    from lfd_nodes.jobs.ball_in_box import dataset_name
+    from lfd_nodes.jobs.cli import count, folder_to_write
     from lfd_nodes.jobs.learn_table import learn_table
+    from lfd_nodes.launch import domain_id_from_env
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--name", default=time.strftime("%Y%m%d-%H%M%S"))
+    ap.add_argument("--name", type=dataset_name, default=time.strftime("%Y%m%d-%H%M%S"))
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--demos", type=int, default=DEMOS)
-    ap.add_argument("--trials", type=int, default=TRIALS)
-    ap.add_argument("--ablation-leg-trials", type=int, default=1,
+    ap.add_argument("--demos", type=count(4), default=None, help=f"default {DEMOS} (at least one per leg)")
+    ap.add_argument("--trials", type=count(1), default=TRIALS)
+    ap.add_argument("--ablation-leg-trials", type=count(0), default=1,
                     help="assembly trials per leg for each ablation (the unseen situations get --trials)")
     ap.add_argument("--dataset", type=Path, default=None, help="learn from this dataset (skip recording)")
     ap.add_argument("--models", type=Path, default=None, help="use these models (skip learning)")
-    ap.add_argument("--results", type=Path, default=ROOT / "results" / RIG)
+    ap.add_argument("--results", type=folder_to_write, default=ROOT / "results" / RIG)
     ap.add_argument("--report-only", action="store_true",
                     help="no trials: evaluate the trial bags already under RESULTS/trials again (needs "
                          "--dataset and --models) and rewrite the report")
@@ -235,10 +262,20 @@ def main(argv=None) -> int:
                     help=f"the controller's leg-frame gate, a chi-square quantile (1.0 = off: Eq. (5.2) alone; "
                          f"default {LEG_GATE}, with --report-only the one of the previous report)")
     a = ap.parse_args(argv)
+    a.results = Path(a.results)
     try:
         PolicyLimits(leg_gate=LEG_GATE if a.leg_gate is None else a.leg_gate)   # the policy's own rule
     except ValueError as e:
         ap.error(f"--leg-gate: {e}")
+    if a.demos is not None and a.dataset is not None:
+        ap.error("--demos shapes a recording, and with --dataset nothing is recorded")
+    a.demos = DEMOS if a.demos is None else a.demos
+    try:
+        domain_id_from_env(os.environ)
+        check_inputs(a)
+    except LaunchError as e:
+        print(f"table_assembly: {e}", file=sys.stderr)
+        return 2
     if a.report_only:
         return report_only(a)
     a.leg_gate = LEG_GATE if a.leg_gate is None else a.leg_gate
@@ -283,7 +320,7 @@ def main(argv=None) -> int:
         summary["timing"] = timing
         write_summary(a.results / "summary.json", summary, default=str)
         print(f"report: {a.results / 'report.md'}; timing {timing}")
-    except (LaunchError, ValueError) as e:
+    except (LaunchError, ValueError, BagError) as e:     # BagError: DatasetError too
         print(f"table_assembly: {e}", file=sys.stderr)
         return 1
     return 0
