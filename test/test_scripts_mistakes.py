@@ -208,7 +208,7 @@ def test_learn_table_rate_zero_is_named(tmp_path):
         load_table_dataset(tmp_path, rate_hz=0)
 
 
-# ---------------------------------------------------------------- bag.sh
+# ---------------------------------------------------------------- bag.sh, render.sh, calibrate.sh
 def test_recover_into_a_folder(tmp_path):
     """``recover IN DIR --force`` was an IsADirectoryError traceback."""
     from bag_fixtures import write_demo_bag
@@ -230,3 +230,22 @@ def test_recover_into_a_folder(tmp_path):
 def test_bag_script_without_arguments_exits_non_zero():
     r = subprocess.run([str(SCRIPTS / "bag.sh")], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "usage:" in r.stderr, (r.returncode, r.stderr)
+
+
+def test_render_out_checked_before_rendering(tmp_path, capsys, monkeypatch):
+    from lfd_nodes.eval import render
+
+    monkeypatch.setattr(render, "render_bag", lambda *a, **k: pytest.fail("rendered"))
+    bag = tmp_path / "trial_000.mcap"
+    rc, err = _error(capsys, render.main, [str(bag), "--out", str(tmp_path)])
+    assert rc == 2 and "is a folder; name the video file" in err, err       # imageio failed after rendering
+    rc, err = _error(capsys, render.main, [str(bag), "--out", str(tmp_path / "nope" / "x.mp4")])
+    assert rc == 2 and f"the folder {tmp_path / 'nope'} does not exist" in err, err   # was a traceback
+
+
+def test_calibrate_out_is_a_folder(tmp_path, capsys, monkeypatch):
+    from lfd_nodes.jobs import calibrate
+
+    monkeypatch.setattr(calibrate, "calibrate", lambda *a, **k: pytest.fail("calibrated"))
+    rc, err = _error(capsys, calibrate.main, ["--rig", "arm", "--out", str(tmp_path)])
+    assert rc == 2 and "is a folder; name the calibration file" in err, err   # an IsADirectoryError after it

@@ -245,6 +245,14 @@ def main(argv=None) -> int:
     if not (a.fps > 0 and a.fps <= 1000):         # NaN fails both
         print(f"render: --fps must be a number of frames per second in (0, 1000], got {a.fps}", file=sys.stderr)
         return 2
+    if a.out is not None:   # checked before the minutes of rendering (imageio failed only after them)
+        if a.out.is_dir():
+            print(f"render: --out {a.out} is a folder; name the video file, e.g. "
+                  f"{a.out / a.bag.with_suffix('.mp4').name}", file=sys.stderr)
+            return 2
+        if not a.out.parent.is_dir():
+            print(f"render: --out {a.out}: the folder {a.out.parent} does not exist", file=sys.stderr)
+            return 2
     backend = choose_gl()
     from lfd_nodes.bag.errors import BagError
 

@@ -338,6 +338,9 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="episode seed: sensor noise and bias")
     ap.add_argument("--no-inertia", action="store_true", help="skip the dynamic segment (nominal inertia)")
     a = ap.parse_args(argv)
+    if a.out is not None and Path(a.out).is_dir():   # before the calibration, not after it
+        ap.error(f"argument --out: {a.out} is a folder; name the calibration file, e.g. "
+                 f"{Path(a.out) / (a.rig + '.json')}")
     try:
         result = calibrate(a.rig, unit_seed=a.unit_seed, seed=a.seed,
                            dynamic=None if a.no_inertia else DYNAMIC_SEGMENT)
