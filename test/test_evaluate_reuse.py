@@ -38,6 +38,7 @@ def test_the_cli_names_a_bad_range_and_an_interrupt_without_a_traceback(tmp_path
         raise KeyboardInterrupt
 
     monkeypatch.setattr(ev, "run_evaluation", interrupted)
+    (tmp_path / "demo_000.mcap").write_bytes(b"")   # main names a dataset folder without bags first
     assert ev.main([str(tmp_path), "--results", str(tmp_path / "r")]) == 130
     err = capsys.readouterr().err
     assert "interrupted" in err and "trial graphs were stopped" in err and str(tmp_path / "r" / "trials") in err

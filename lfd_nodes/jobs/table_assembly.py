@@ -217,17 +217,19 @@ def report_only(a) -> int:
 
 def check_inputs(a) -> None:
     """``--dataset`` (a folder of bags) and ``--models`` (the three variants' files) checked before
-    anything runs; LaunchError naming what is missing. (A missing dataset used to stop the job with
+    anything runs (but with ``--report-only``); LaunchError naming what is missing. (A missing dataset used to stop the job with
     a traceback after the calibration; missing models, inside the first trial graph.)"""
     from lfd_nodes.bag.dataset import DatasetError, dataset_bags
     from lfd_nodes.jobs.learn_table import VARIANTS
 
+    if a.report_only:
+        return   # report_only names what it needs (dataset, models' summary, trials) itself
     if a.dataset is not None:
         try:
             dataset_bags(a.dataset)
         except DatasetError as e:
             raise LaunchError(f"--dataset {e}") from None
-    if a.models is not None and not a.report_only:
+    if a.models is not None:
         if not a.models.is_dir():
             raise LaunchError(f"--models {a.models}: no such models folder")
         missing = [f"{v}.npz" for v in VARIANTS if not (a.models / f"{v}.npz").is_file()]
