@@ -8,6 +8,11 @@ set -uo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/env.sh"
 cd "$LFD_ROOT"
 graph_args=()
+# Anything but --quick used to be ignored, and the full hour of benchmarks ran.
+if [[ $# -gt 1 || ( $# -eq 1 && "$1" != "--quick" ) ]]; then
+  echo "bench.sh: unknown option(s) '$*' (it takes only --quick)" >&2
+  exit 2
+fi
 [[ "${1:-}" == "--quick" ]] && graph_args=(--seconds 10 --lockstep-seconds 5)
 out="$(mktemp -d)"
 # Some benches need the ball-in-box tool calibration (made once, ~30 s).

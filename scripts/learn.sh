@@ -23,6 +23,10 @@ case "$1" in
     shift
     # learn_table takes the dataset as --dataset; `learn.sh table_assembly --help` goes straight through.
     if [[ "$1" == "-h" || "$1" == "--help" ]]; then exec "$LFD_PY" -m lfd_nodes.jobs.learn_table --help; fi
+    if [[ "$1" == -* ]]; then   # (learn_table would say "argument --dataset: expected one argument")
+      echo "learn.sh table_assembly: the dataset folder comes first, then the options (got '$1')" >&2
+      exit 2
+    fi
     dataset="$1"; shift; exec "$LFD_PY" -m lfd_nodes.jobs.learn_table --dataset "$dataset" "$@" ;;
   *) exec "$LFD_PY" -m lfd_nodes.jobs.learn "$@" ;;
 esac

@@ -249,3 +249,13 @@ def test_calibrate_out_is_a_folder(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(calibrate, "calibrate", lambda *a, **k: pytest.fail("calibrated"))
     rc, err = _error(capsys, calibrate.main, ["--rig", "arm", "--out", str(tmp_path)])
     assert rc == 2 and "is a folder; name the calibration file" in err, err   # an IsADirectoryError after it
+
+
+@pytest.mark.parametrize("argv, named", [
+    (["learn.sh", "table_assembly", "--components", "3"], "the dataset folder comes first"),
+    (["bench.sh", "--quik"], "unknown option(s) '--quik'"),          # ignored: the full benchmarks ran
+    (["bench.sh", "--quick", "extra"], "it takes only --quick"),
+])
+def test_shell_scripts_name_a_misplaced_or_unknown_option(argv, named):
+    r = subprocess.run([str(SCRIPTS / argv[0]), *argv[1:]], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and named in r.stderr, (r.returncode, r.stderr)
