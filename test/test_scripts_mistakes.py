@@ -257,5 +257,17 @@ def test_calibrate_out_is_a_folder(tmp_path, capsys, monkeypatch):
     (["bench.sh", "--quick", "extra"], "it takes only --quick"),
 ])
 def test_shell_scripts_name_a_misplaced_or_unknown_option(argv, named):
-    r = subprocess.run([str(SCRIPTS / argv[0]), *argv[1:]], capture_output=True, text=True, timeout=60)
-    assert r.returncode == 2 and named in r.stderr, (r.returncode, r.stderr)
+    import os
+    import signal
+
+    # its own process group, killed on a timeout: a bench.sh that ignored the option again would
+    # otherwise leave the benchmarks it started running
+    p = subprocess.Popen([str(SCRIPTS / argv[0]), *argv[1:]], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, start_new_session=True)
+    try:
+        _, err = p.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        os.killpg(p.pid, signal.SIGTERM)
+        p.communicate()
+        pytest.fail(f"{argv} did not stop at once")
+    assert p.returncode == 2 and named in err, (p.returncode, err)
