@@ -146,6 +146,7 @@ def test_table_assembly_arguments(tmp_path, no_graph, capsys, args, named):
     (["--random", "-1"], "argument --random: must be a whole number >= 0"),
     (["--methods", ","], "names no method"),
     (["--trials-per-position", "0", "--random", "0", "--overshoot", "0"], "no trial to run"),
+    (["--start-motion", "-0.1"], "--start-motion -0.1: must be a number of rad in [0, pi)"),
 ])
 def test_evaluate_ball_in_box_arguments(tmp_path, no_graph, capsys, args, named):
     from lfd_nodes.jobs import evaluate_ball_in_box

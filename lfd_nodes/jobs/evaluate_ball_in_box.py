@@ -120,8 +120,10 @@ def run_evaluation(dataset_folder, results_dir, *, methods=METHODS, trials_per_p
                    n_overshoot=DEFAULT_OVERSHOOT,
                    cap_s=DEFAULT_CAP_S, parallel=DEFAULT_PARALLEL, n_states_range=(2, 10),
                    states_cap=DEFAULT_STATES_CAP, sensitivity=True, seed=TRIAL_SEED,
-                   split="train", command="", progress=print) -> dict:
-    """The whole evaluation; returns the summary dict (also written to ``summary.json``)."""
+                   split="train", start_motion_rad=None, command="", progress=print) -> dict:
+    """The whole evaluation; returns the summary dict (also written to ``summary.json``).
+    ``start_motion_rad`` is the learner's (:func:`lfd_nodes.jobs.learn.learn`; None, the default,
+    learns from every sample)."""
     from lfd_nodes.bag.metadata import git_sha
     from lfd_nodes.eval import plots
     from lfd_nodes.eval.report import open_loop_query, targets, write_report
@@ -138,7 +140,8 @@ def run_evaluation(dataset_folder, results_dir, *, methods=METHODS, trials_per_p
     if any(m in LEARNED for m in methods):
         paths, report, infos = build_models(dataset_folder, results / "models", n_states_range=n_states_range,
                                             states_cap=states_cap, sensitivity=sensitivity, split=split,
-                                            methods=[m for m in methods if m in LEARNED], progress=progress)
+                                            methods=[m for m in methods if m in LEARNED], progress=progress,
+                                            start_motion_rad=start_motion_rad)
     t_learn = time.monotonic() - t0
 
     # -- open-loop query data
@@ -377,6 +380,9 @@ def build_parser(parser_class=argparse.ArgumentParser) -> argparse.ArgumentParse
                          f"--states (default {DEFAULT_STATES_CAP}; 0 = keep to --states)")
     ap.add_argument("--split", default="train")
     ap.add_argument("--no-sensitivity", action="store_true")
+    ap.add_argument("--start-motion", type=float, default=0.0,
+                    help="rad: the learner's --start-motion (drop each demonstration's samples before the "
+                         "person's first move; default 0 = keep every sample)")
     return ap
 
 
@@ -392,6 +398,8 @@ def check_args(a) -> tuple:
         raise ValueError(f"--methods {a.methods!r} names no method; known: {list(METHODS)}")
     if unknown:
         raise ValueError(f"--methods {a.methods!r}: unknown method(s) {unknown}; known: {list(METHODS)}")
+    if not 0 <= a.start_motion < np.pi:
+        raise ValueError(f"--start-motion {a.start_motion:g}: must be a number of rad in [0, pi) (0 keeps every sample)")
     if a.trials_per_position == 0 and a.random == 0 and a.overshoot == 0:
         raise ValueError("--trials-per-position, --random and --overshoot are all 0: no trial to run")
     return (lo, hi), methods
@@ -416,6 +424,7 @@ def main(argv=None) -> int:
                            n_random=a.random, n_overshoot=a.overshoot, cap_s=a.cap, parallel=a.parallel,
                            n_states_range=(lo, hi), states_cap=a.states_cap or None,
                            sensitivity=not a.no_sensitivity, split=None if a.split == "all" else a.split,
+                           start_motion_rad=a.start_motion or None,
                            command="python -m lfd_nodes.jobs.evaluate_ball_in_box " + " ".join(argv or sys.argv[1:]))
     except KeyboardInterrupt:
         # run_processes has stopped the running trial graphs; a method's trials count only when complete
