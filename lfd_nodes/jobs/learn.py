@@ -126,7 +126,8 @@ trimming its demonstrations. CHOICE: off by default. Measured in the
 in-process loop on g0, g1, g2 (§14): with 0.04 rad every trained trial of g0
 goes out (26/30 before), but g1 and g2 lose 1–4 trials each, 87/90 against
 86/90 over the three, and no threshold tried made every trained trial go out
-on all three; the option stays for other data.
+on all three (through the graph: 87/90, 51/60, 16/18 against 86/90, 58/60,
+17/18); the option stays for other data.
 """
 from __future__ import annotations
 
