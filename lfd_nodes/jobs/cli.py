@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import sys
 
 
 def count(minimum: int = 1):
@@ -65,3 +66,16 @@ class CheckingParser(argparse.ArgumentParser):
 
     def error(self, message):
         raise ArgumentsError(message)
+
+
+def exit_code(main, name: str, argv=None) -> int:
+    """``main(argv)``, with Ctrl-C (or a SIGTERM the job turned into KeyboardInterrupt) ending in
+    one line and exit 130 instead of a traceback. The graphs a job starts are context managers
+    that stop every node on the way out, and each recorder closes its bag when stopped, so what
+    was recorded is kept; the line says so, and where the job's own message (if any) said more."""
+    try:
+        return main(argv)
+    except KeyboardInterrupt:
+        print(f"{name}: interrupted; every node it started was stopped, and the bags recorded so far "
+              "are kept", file=sys.stderr)
+        return 130

@@ -194,4 +194,6 @@ def _evaluate(dataset: Path, a) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from lfd_nodes.jobs.cli import exit_code
+
+    sys.exit(exit_code(main, "pouring"))

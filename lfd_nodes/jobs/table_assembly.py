@@ -329,4 +329,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from lfd_nodes.jobs.cli import exit_code
+
+    sys.exit(exit_code(main, "table_assembly"))
