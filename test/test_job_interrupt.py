@@ -17,7 +17,11 @@ def test_ctrl_c_while_the_pouring_job_calibrates(tmp_path):
     p = subprocess.Popen([sys.executable, "-m", "lfd_nodes.jobs.pouring", "--name", "c", "--out-root",
                           str(tmp_path / "data"), "--results", str(tmp_path / "results")],
                          cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                         start_new_session=True)
+                         start_new_session=True,
+                         # Ctrl-C's default action, as a terminal's foreground job has: a suite started in
+                         # the background (`cmd &` from a script, as CI may) ignores SIGINT, and a child
+                         # keeps an ignored signal ignored (test_jobs_parallel does the same)
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         lines = []
         for line in p.stdout:            # the job has started its calibration graph
@@ -29,9 +33,16 @@ def test_ctrl_c_while_the_pouring_job_calibrates(tmp_path):
         os.killpg(p.pid, signal.SIGINT)
         out, _ = p.communicate(timeout=45)
     finally:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.wait()
+        marker = f"LFD_CALIBRATION_DIR={tmp_path / 'cal'}"
+        if p.poll() is None:             # a failed check: SIGTERM lets the job stop its graph first
+            os.killpg(p.pid, signal.SIGTERM)
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+            for pid in _processes_with(marker):   # the job's nodes, in sessions of their own
+                os.kill(pid, signal.SIGKILL)
     text = "".join(lines) + out
     assert p.returncode == 130, text
     assert "pouring: interrupted; every node it started was stopped" in out, text
