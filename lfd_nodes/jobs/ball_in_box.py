@@ -90,20 +90,13 @@ def dataset_statistics(folder: Path) -> dict:
     }
 
 
-def dataset_name(text: str) -> str:
-    """An argparse type: the dataset's name, a folder under ``--out-root`` (not empty, not ``.``
-    or ``..``: those would record into, or reuse, the root itself or its parent)."""
-    if text.strip() in ("", ".", ".."):
-        raise argparse.ArgumentTypeError(f"must name a dataset folder, got {text!r}")
-    return text
-
-
 def main(argv=None) -> int:
     import os
     import shlex
 
     from lfd_nodes.jobs import evaluate_ball_in_box
-    from lfd_nodes.jobs.cli import ArgumentsError, CheckingParser, count, folder_to_write, recording_only
+    from lfd_nodes.jobs.cli import (ArgumentsError, CheckingParser, count, dataset_name, folder_to_write,
+                                    recording_only)
     from lfd_nodes.jobs.record import record
     from lfd_nodes.launch import domain_id_from_env
 
@@ -119,7 +112,6 @@ def main(argv=None) -> int:
     ap.add_argument("--eval-args", default="", help="extra options for lfd_nodes.jobs.evaluate_ball_in_box, quoted")
     a = ap.parse_args(argv)
     recording_only(ap, a, {"demos_per_position": 4})   # (--seed too, but the docs' commands give it)
-    a.out_root, a.results = Path(a.out_root), Path(a.results)
     out = a.out_root / a.name
     if a.record_only and a.eval_args:
         ap.error("--eval-args has no effect with --record-only (there is no evaluation)")

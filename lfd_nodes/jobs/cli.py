@@ -8,6 +8,7 @@ import argparse
 import math
 import os
 import sys
+from pathlib import Path
 
 
 def count(minimum: int = 1):
@@ -35,10 +36,18 @@ def positive_float(text: str) -> float:
     return value
 
 
-def folder_to_write(text: str) -> str:
+def folder_to_write(text: str) -> Path:
     """An argparse type: a folder to create or fill -- refused when the path is an existing file."""
     if os.path.exists(text) and not os.path.isdir(text):
         raise argparse.ArgumentTypeError(f"{text} is a file, not a folder")
+    return Path(text)
+
+
+def dataset_name(text: str) -> str:
+    """An argparse type: the dataset's name, a folder under ``--out-root`` (not empty, not ``.``
+    or ``..``: those would record into, or reuse, the root itself or its parent)."""
+    if text.strip() in ("", ".", ".."):
+        raise argparse.ArgumentTypeError(f"must name a dataset folder, got {text!r}")
     return text
 
 

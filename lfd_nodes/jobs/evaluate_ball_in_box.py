@@ -70,7 +70,7 @@ from lfd_nodes.eval.trials import trials_command
 from lfd_nodes.jobs.parallel import run_processes
 from lfd_nodes.jobs.record import ensure_domain_id, trial_domain
 from lfd_nodes.eval.methods import LABELS, LEARNED, METHODS, build_models
-from lfd_nodes.jobs.learn import DEFAULT_STATES_CAP, LearnError, parse_states
+from lfd_nodes.jobs.learn import DEFAULT_STATES_CAP, LearnError, check_start_motion, parse_states
 
 DEFAULT_CAP_S = 20.0
 TRIAL_SEED = 5000
@@ -398,8 +398,11 @@ def check_args(a) -> tuple:
         raise ValueError(f"--methods {a.methods!r} names no method; known: {list(METHODS)}")
     if unknown:
         raise ValueError(f"--methods {a.methods!r}: unknown method(s) {unknown}; known: {list(METHODS)}")
-    if not 0 <= a.start_motion < np.pi:
-        raise ValueError(f"--start-motion {a.start_motion:g}: must be a number of rad in [0, pi) (0 keeps every sample)")
+    try:
+        check_start_motion(a.start_motion or None)
+    except LearnError:
+        raise ValueError(f"--start-motion {a.start_motion:g}: must be a number of rad in [0, pi) "
+                         "(0 keeps every sample)") from None
     if a.trials_per_position == 0 and a.random == 0 and a.overshoot == 0:
         raise ValueError("--trials-per-position, --random and --overshoot are all 0: no trial to run")
     return (lo, hi), methods
@@ -408,7 +411,6 @@ def check_args(a) -> tuple:
 def main(argv=None) -> int:
     ap = build_parser()
     a = ap.parse_args(argv)
-    a.results = Path(a.results)
     from lfd_nodes.bag.dataset import DatasetError, dataset_bags
     from lfd_nodes.launch import LaunchError, domain_id_from_env
 

@@ -352,6 +352,14 @@ def drop_hesitation(data, threshold_rad, lead_periods):
                                lengths=np.array([len(k) for k in keep], dtype=data.lengths.dtype)), dropped
 
 
+def check_start_motion(start_motion_rad) -> None:
+    """LearnError unless ``start_motion_rad`` is None or a number of rad in (0, pi)."""
+    if start_motion_rad is not None and not (isinstance(start_motion_rad, (int, float))
+                                             and 0 < start_motion_rad < np.pi):
+        raise LearnError(f"start_motion_rad {start_motion_rad!r} must be a number of rad in (0, pi) "
+                         "(--start-motion 0, or None, keeps every sample)")
+
+
 def hesitation_lead_periods(rate_hz, output_kind, pose_lead_s) -> int:
     """Grid points kept before the first move (:func:`drop_hesitation`): the pose lead with pose
     outputs, none with velocity outputs."""
@@ -565,10 +573,7 @@ def learn(dataset_folder, out_path, *, rig, rate_hz=DEFAULT_RATE_HZ, n_states_ra
     check_settings(rate_hz, selection, k, phi, output_cutoff_hz, output_kind, pose_lead_s, rate_window_s)
     if states_cap is not None and not (isinstance(states_cap, int) and states_cap >= 1):
         raise LearnError(f"states_cap {states_cap!r} must be an int >= 1, or None to keep to the range")
-    if start_motion_rad is not None and not (isinstance(start_motion_rad, (int, float))
-                                             and 0 < start_motion_rad < np.pi):
-        raise LearnError(f"start_motion_rad {start_motion_rad!r} must be a number of rad in (0, pi) "
-                         "(--start-motion 0, or None, keeps every sample)")
+    check_start_motion(start_motion_rad)
     if output_kind == "pose":
         output_cutoff_hz = None   # the arm's measured pose carries no hand tremor worth filtering
     folder = Path(dataset_folder)

@@ -104,8 +104,7 @@ def ensure_calibration(rig: str = "pouring") -> Path:
 def main(argv=None) -> int:
     import os
 
-    from lfd_nodes.jobs.ball_in_box import dataset_name
-    from lfd_nodes.jobs.cli import count, folder_to_write, positive_float, recording_only
+    from lfd_nodes.jobs.cli import count, dataset_name, folder_to_write, positive_float, recording_only
     from lfd_nodes.jobs.record import record
     from lfd_nodes.launch import domain_id_from_env
 
@@ -126,7 +125,6 @@ def main(argv=None) -> int:
     recording_only(ap, a, {"executions": EXECUTIONS, "drinks": DRINKS, "duration": TIME_CAP_S})
     if a.reuse and a.record_only:
         ap.error("--record-only with --reuse leaves nothing to do (no recording, no evaluation)")
-    a.out_root, a.results = Path(a.out_root), Path(a.results)
     out = a.out_root / a.name
     try:
         domain_id_from_env(os.environ)

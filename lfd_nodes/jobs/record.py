@@ -309,7 +309,6 @@ def main(argv=None) -> int:
     ap.add_argument("--pacing", choices=["realtime", "lockstep"], default="lockstep")
     ap.add_argument("--duration", type=positive_float, default=None, help="episode cap, s of sim time")
     a = ap.parse_args(argv)
-    a.out = Path(a.out)
     try:
         domain_id_from_env(os.environ)
     except LaunchError as e:

@@ -242,8 +242,7 @@ def main(argv=None) -> int:
     import os
 
     from lfd_nodes.bag.errors import BagError
-    from lfd_nodes.jobs.ball_in_box import dataset_name
-    from lfd_nodes.jobs.cli import count, folder_to_write
+    from lfd_nodes.jobs.cli import count, dataset_name, folder_to_write
     from lfd_nodes.jobs.learn_table import learn_table
     from lfd_nodes.launch import domain_id_from_env
 
@@ -264,7 +263,6 @@ def main(argv=None) -> int:
                     help=f"the controller's leg-frame gate, a chi-square quantile (1.0 = off: Eq. (5.2) alone; "
                          f"default {LEG_GATE}, with --report-only the one of the previous report)")
     a = ap.parse_args(argv)
-    a.results = Path(a.results)
     try:
         PolicyLimits(leg_gate=LEG_GATE if a.leg_gate is None else a.leg_gate)   # the policy's own rule
     except ValueError as e:

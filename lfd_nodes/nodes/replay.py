@@ -91,9 +91,7 @@ class ReplayNode(Node):
         g = lambda n: self.get_parameter(n).value  # noqa: E731
         if not g("bag"):
             raise ReplayError("replay: parameter bag is empty; give a bag file or a dataset folder")
-        self.options = ReplayOptions(rate=float(g("rate")), loop=bool(g("loop")), start_s=float(g("start_s")),
-                                     topics=tuple(parse_topics(g("topics"))), remap=parse_remaps(g("remap")),
-                                     clock=bool(g("publish_clock")))
+        self.options = replay_options(g)
         self.bags = playlist(g("bag"))
         self.wait_for_subscribers = int(g("wait_for_subscribers"))
         self.start_timeout_s = float(g("start_timeout_s"))
@@ -216,10 +214,19 @@ class ReplayNode(Node):
                                f"{time.monotonic() - t0:.2f} s ({self.played})")
 
 
-def check_request(a) -> None:
-    """Everything the node would refuse, refused before ROS starts (one ``replay: ...`` line,
-    exit 1, instead of a traceback from rclpy or a refusal after the node was up): the domain,
-    rate and start, topic and remap names, the playlist, and the first bag with its topics."""
+def replay_options(get) -> ReplayOptions:
+    """The playback options of the node's parameters, ``get(name)`` giving each value (the node's
+    own, or the command line's before the node starts)."""
+    return ReplayOptions(rate=float(get("rate")), loop=bool(get("loop")), start_s=float(get("start_s")),
+                         topics=tuple(parse_topics(get("topics"))), remap=parse_remaps(get("remap")),
+                         clock=bool(get("publish_clock")))
+
+
+def check_request(params: dict) -> None:
+    """Everything the node would refuse of its parameters ``params``, refused before ROS starts
+    (one ``replay: ...`` line, exit 1, instead of a traceback from rclpy or a refusal after the
+    node was up): the domain, rate and start, topic and remap names, the playlist, and the first
+    bag with its topics."""
     from lfd_nodes.bag.reader import open_bag
     from lfd_nodes.bag.replay_core import plan_topics
     from lfd_nodes.launch import LaunchError, domain_id_from_env
@@ -228,10 +235,8 @@ def check_request(a) -> None:
         domain_id_from_env(os.environ)
     except LaunchError as e:
         raise ReplayError(f"replay: {e}") from None
-    options = ReplayOptions(rate=float(a.rate), loop=a.loop, start_s=float(a.start),
-                            topics=tuple(parse_topics(a.topics)), remap=parse_remaps(a.remap),
-                            clock=not a.no_clock)
-    first = playlist(a.bag)[0]
+    options = replay_options(params.get)
+    first = playlist(params["bag"])[0]
     bag = open_bag(first)
     try:
         plan_topics(bag.topics, options, path=first)
@@ -262,10 +267,10 @@ def ros_args_from_cli(argv: list[str]) -> list[str]:
     a = ap.parse_args(argv)
     if a.wait_for_subscribers < 0:
         ap.error(f"argument --wait-for-subscribers: must be a whole number >= 0, got {a.wait_for_subscribers}")
-    check_request(a)
     params = {"bag": a.bag, "rate": float(a.rate), "loop": a.loop, "start_s": float(a.start),
               "topics": a.topics, "remap": ",".join(a.remap), "publish_clock": not a.no_clock,
               "wait_for_subscribers": a.wait_for_subscribers}
+    check_request(params)
     out = ["replay", "--ros-args"]
     for k, v in params.items():
         out += ["-p", _param_arg(k, v)]
